@@ -19,16 +19,15 @@ import numpy as np
 from skills.cell import Cell
 from skills.control import fr3
 from skills.control.chain import chain_from_pinocchio, new_terms
-from skills.control.impedance import damping_from_stiffness
 from skills.control.model import ArmModel, Payload
-from skills.control.trajectory import CartesianTrajectory
 from skills.control.wrench import lowpass_gain, new_observer, reset_observer
 from skills.robot import mujoco_loop as loop
-from skills.robot.interface import MotionResult, MotionStatus, RGBDFrame, RobotState
+from skills.robot.commands import ImpedanceCommands
+from skills.robot.interface import RGBDFrame, RobotState
 from skills.sim import uncertainty
 from skills.sim.camera import SimCamera
 from skills.sim.scene import build_model, hand_payload
-from skills.transforms import make_transform, rotvec_matrix
+from skills.transforms import make_transform
 
 NOISE_BLOCK = 1000  # ticks of sensor noise drawn at once
 PRESS_SPEED = 0.005  # [m/s] free-space speed of a press: damping along the axis = force / speed
@@ -51,7 +50,7 @@ class Truth:
         return self.in_slot and self.inserted_depth >= cell.slot.success_depth
 
 
-class MujocoRobot:
+class MujocoRobot(ImpedanceCommands):
     """A simulated FR3 in a cell, satisfying :class:`skills.robot.interface.Robot`.
 
     Args:
@@ -169,9 +168,7 @@ class MujocoRobot:
         s.tau[:] = s.terms.g
         self._clear_command()
         s.T_sp[:, :] = s.terms.T
-        self._result = MotionResult("hold", MotionStatus.IDLE)
-        self._kind = "hold"
-        self._command_t0 = 0.0
+        self._reset_result()
 
     def reseed(self, rng: np.random.Generator) -> None:
         """Draw this robot's sensor noise from ``rng`` from now on (a new trial, same robot)."""
@@ -184,6 +181,9 @@ class MujocoRobot:
         """Put the arm at rest with its tool point at a pose (inverse kinematics)."""
         q = self.arm.inverse_kinematics(pose_ee_in_base, np.array(self.cell.home_q))
         self.reset(q)
+
+    def _now(self) -> float:
+        return self.data.time
 
     # --- the 1 kHz loop --------------------------------------------------------------------
 
@@ -208,141 +208,6 @@ class MujocoRobot:
         if len(blocks) > 1:
             self._noise = np.ascontiguousarray(np.concatenate(blocks))
             self._loop.ints[3] = 0
-
-    def _take_event(self) -> None:
-        s = self._loop
-        code = int(s.ints[1])
-        s.ints[1] = loop.NO_EVENT
-        self._result = MotionResult(
-            self._kind,
-            MotionStatus.SUCCEEDED,
-            loop.EVENT_REASONS[code],
-            float(s.event[0] - self._command_t0),
-            float(s.event[1]),
-            s.event[2:].copy(),
-        )
-
-    # --- commands --------------------------------------------------------------------------
-
-    def _clear_command(self) -> None:
-        s = self._loop
-        s.ints[0] = loop.HOLD
-        s.v_sp[:] = 0.0
-        s.ff[:] = 0.0
-
-    def _start(self, kind: str) -> None:
-        self._clear_command()
-        self._kind = kind
-        self._command_t0 = self.data.time
-        self._result = MotionResult(kind, MotionStatus.RUNNING)
-
-    def move_to(self, pose_ee_in_base: np.ndarray, speed: float | None = None) -> None:
-        """Move the set-point to a pose along a jerk-limited straight line.
-
-        Args:
-            pose_ee_in_base: goal pose, 4x4.
-            speed: translational speed limit [m/s], at most the cell's; rotation speed,
-                acceleration and jerk limits are scaled alike, so a slow move is also gentle.
-        """
-        ctrl = self.cell.controller
-        lin, ang = ctrl.max_velocity
-        scale = 1.0 if speed is None else min(1.0, speed / lin)
-        s = self._loop
-        start = s.T_sp.copy()
-        acc, jerk = np.array(ctrl.max_acceleration) * scale, np.array(ctrl.max_jerk) * scale
-        trajectory = CartesianTrajectory(
-            start, pose_ee_in_base, (lin * scale, ang * scale), acc, jerk
-        )
-        self._start("move")
-        s.profiles[:] = trajectory.profiles
-        s.T_start[:] = trajectory.T_start
-        s.vectors[0] = trajectory.axis
-        s.command[:2] = (self.data.time, trajectory.duration)
-        s.ints[0] = loop.MOVE
-
-    def move_relative(self, delta_ee: np.ndarray, speed: float | None = None) -> None:
-        """Move by ``delta_ee`` = (translation [m], rotation vector [rad]) in the EE frame.
-
-        The goal is taken from the current measured pose, x_des = x_t + u (never a far target).
-        """
-        delta = np.asarray(delta_ee, float)
-        T = self._loop.terms.T.copy()
-        goal = T @ make_transform(rotvec_matrix(delta[3:]), delta[:3])
-        self._loop.T_sp[:] = T
-        self.move_to(goal, speed)
-
-    def press(
-        self,
-        force: float,
-        max_travel: float,
-        duration: float,
-        spiral: tuple[float, float, float] | None = None,
-    ) -> None:
-        """Push along EE z with ``force`` [N]; stop at it, at ``max_travel`` [m] or ``duration``.
-
-        Args:
-            force: the push [N].
-            max_travel: stop once the tool point has moved this far along EE z [m].
-            duration: stop after this long [s].
-            spiral: (pitch [m per turn], path speed [m/s], largest radius [m]): move along an
-                Archimedean spiral in the EE's x-y plane while pushing; the force no longer
-                stops it (a search ends when the part drops by ``max_travel``, or at the
-                radius or the duration).
-        """
-        press = self.cell.press
-        self._start("press")
-        s = self._loop
-        T = s.terms.T
-        s.T_sp[:] = T
-        s.vectors[1] = T[:3, 2]
-        s.vectors[2] = T[:3, 3]
-        s.vectors[3] = T[:3, 0]
-        s.vectors[4] = T[:3, 1]
-        pitch, speed, radius = spiral if spiral is not None else (0.0, 0.0, 0.0)
-        s.command[:12] = (
-            self.data.time,
-            duration,
-            force,
-            max_travel,
-            press.ramp_time,
-            press.reached_ratio,
-            press.hold_time,
-            -1.0,  # when the force was first reached
-            0.0,  # the force loop's integral
-            pitch,
-            speed,
-            radius,
-        )
-        s.ints[0] = loop.PRESS
-
-    def set_stiffness(self, translational: float, rotational: float) -> None:
-        """Set the Cartesian stiffness [N/m, Nm/rad] (within the Franka's 3000 / 300)."""
-        if not (0 < translational <= 3000 and 0 < rotational <= 300):
-            raise ValueError(
-                f"stiffness must be in (0, 3000] N/m and (0, 300] Nm/rad, got "
-                f"{translational}, {rotational}"
-            )
-        K = np.array([translational] * 3 + [rotational] * 3, float)
-        self._loop.K[:] = K
-        self._loop.D[:] = damping_from_stiffness(K, self.cell.controller.damping_ratio)
-
-    def hold(self) -> None:
-        """Stop the current command and hold the current pose."""
-        if self._result.status is MotionStatus.RUNNING:
-            self._result = MotionResult(
-                self._kind,
-                MotionStatus.FAILED,
-                "stopped",
-                self.data.time - self._command_t0,
-                0.0,
-                self.wrench_ee(),
-            )
-        self._clear_command()
-        self._loop.T_sp[:] = self._loop.terms.T
-
-    def motion(self) -> MotionResult:
-        """Return the status of the last command."""
-        return self._result
 
     # --- reading ---------------------------------------------------------------------------
 

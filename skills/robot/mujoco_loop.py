@@ -268,6 +268,17 @@ def tick(params, state, q, dq, tau_joint, t):
         ct_minus_g,
     )
     state.wrench[:] = wrench_from_torques(state.terms.J, tau_ext, T[:3, :3])
+    return command(params, state, t)
+
+
+@njit(cache=True)
+def command(params, state, t):
+    """The command half of a tick: advance the set-point, then the impedance law [Nm].
+
+    ``state.terms`` (T, J, g), ``state.twist`` and ``state.wrench`` must hold this tick's
+    measurement. A backend whose robot compensates gravity leaves ``terms.g`` at zero.
+    """
+    T = state.terms.T
     mode = state.ints[0]
     if mode == MOVE:
         _move_setpoint(state, t)
