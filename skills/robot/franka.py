@@ -81,6 +81,8 @@ class FrankaRobot(ImpedanceCommands):
         # compile (or load from numba's cache) before the session: a first tick must be quick
         loop.command(self._params, loop.new_state(new_terms(), new_observer()), 0.0)
         self._lock = threading.RLock()
+        self._wake = threading.Event()  # set by the loop when robot time reaches _wake_at
+        self._wake_at = 0.0
         self._time = 0.0
         self._fault = ""
         self._ticks = self._late = 0
@@ -144,6 +146,8 @@ class FrankaRobot(ImpedanceCommands):
                     tau = loop.command(self._params, self._loop, self._time)
                     if self._loop.ints[1] != loop.NO_EVENT:
                         self._take_event()
+                    if self._time >= self._wake_at:
+                        self._wake.set()
                 done = self._stop.is_set()
                 out = plf.Torques([0.0] * 7 if done else tau.tolist())
                 out.motion_finished = done
@@ -160,6 +164,7 @@ class FrankaRobot(ImpedanceCommands):
     def _failed(self, reason: str) -> None:
         with self._lock:
             self._fault = reason
+            self._wake.set()
             if self._result.status is MotionStatus.RUNNING:
                 self._result = MotionResult(
                     self._kind, MotionStatus.FAILED, reason, self._time - self._command_t0
@@ -200,14 +205,14 @@ class FrankaRobot(ImpedanceCommands):
             self._result = MotionResult(kind, MotionStatus.FAILED, self._fault)
 
     def advance(self, period: float) -> None:
-        """Let ``period`` seconds of robot time pass while the torque loop runs."""
-        end = self._time + period
-        deadline = time.perf_counter() + 10 * period + 1.0
-        while self._time < end and not self._fault and self._thread.is_alive():
-            if time.perf_counter() > deadline:
-                self._failed(f"no robot time passed for {10 * period + 1.0:.1f} s")
-                break
-            time.sleep(min(0.001, period))
+        """Let ``period`` seconds of robot time pass while the torque loop runs (the loop wakes
+        this thread when the time has come, so it does not compete for the interpreter)."""
+        limit = 10 * period + 1.0
+        with self._lock:
+            self._wake.clear()
+            self._wake_at = self._time + period
+        if not self._wake.wait(limit) and not self._fault:
+            self._failed(f"no robot time passed for {limit:.1f} s")
 
     def wrench_ee(self) -> np.ndarray:
         """Return the robot's estimated external wrench at the EE, EE frame [N, Nm]."""
