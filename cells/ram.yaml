@@ -69,6 +69,18 @@ press:
   reached_ratio: 0.95
   hold_time: 0.05        # s, the estimate must stay at the force this long
 
+safety:
+  max_force: 60.0         # N, estimated; the press pushes 25 N, the arm's reflexes act at 80 N
+  workspace:              # m, base frame: the tool point over the table, never into the board
+    low: [0.25, -0.35, 0.055]
+    high: [0.80, 0.40, 0.65]
+
+franka:                   # a real arm's own reflexes (libfranka setCollisionBehavior)
+  contact_torque: [20.0, 20.0, 18.0, 18.0, 16.0, 14.0, 12.0]      # Nm, joints 1-7
+  collision_torque: [40.0, 40.0, 36.0, 36.0, 32.0, 28.0, 24.0]    # Nm
+  contact_force: [20.0, 20.0, 30.0, 25.0, 25.0, 25.0]             # N, Nm
+  collision_force: [80.0, 80.0, 80.0, 30.0, 30.0, 30.0]           # N, Nm
+
 rl:
   alpha: 0.5
   alpha_far: 0.0          # dynamic schedule: vision alone while s_xy >= alpha_range, alpha at the slot

@@ -135,6 +135,45 @@ class Controller:
 
 
 @dataclass(frozen=True)
+class Workspace:
+    """A box the tool point must stay in, base frame."""
+
+    low: Vec3 = spec("lowest x, y, z", "m")
+    high: Vec3 = spec("highest x, y, z", "m")
+
+
+@dataclass(frozen=True)
+class Safety:
+    """Limits the 1 kHz loop checks on every backend: past one, the motion stops and the arm
+    holds where it is, stiffness kept, and the command fails naming the limit."""
+
+    max_force: float = spec(
+        "largest estimated contact force (magnitude) during a move or press", "N", gt=0, le=150
+    )
+    workspace: Workspace = spec("where the tool point may go")
+
+
+@dataclass(frozen=True)
+class Franka:
+    """The real arm's own collision reflexes (libfranka ``setCollisionBehavior``). Past an
+    upper threshold the robot stops itself with a reflex error; the lower ones only flag
+    contact. The load in the hand is the part (its mass and centre), set by the backend."""
+
+    contact_torque: tuple[float, float, float, float, float, float, float] = spec(
+        "joint torque at which contact is flagged, joints 1-7", "Nm"
+    )
+    collision_torque: tuple[float, float, float, float, float, float, float] = spec(
+        "joint torque at which the robot stops, joints 1-7", "Nm"
+    )
+    contact_force: tuple[float, float, float, float, float, float] = spec(
+        "Cartesian force and moment at which contact is flagged", "N, Nm"
+    )
+    collision_force: tuple[float, float, float, float, float, float] = spec(
+        "Cartesian force and moment at which the robot stops", "N, Nm"
+    )
+
+
+@dataclass(frozen=True)
 class Contact:
     """Thresholds of the contact-state encoding (-1/0/+1 per wrench component)."""
 
@@ -270,6 +309,8 @@ class Cell:
     controller: Controller = spec("impedance controller")
     contact: Contact = spec("contact-state thresholds")
     press: Press = spec("investigative press")
+    safety: Safety = spec("limits that stop a motion")
+    franka: Franka = spec("a real Franka's own reflexes")
     rl: RL = spec("residual RL constants")
     uncertainty: Uncertainty = spec("uncertainty model")
     home_q: tuple[float, float, float, float, float, float, float] = spec(
@@ -394,6 +435,41 @@ def _check_relations(cell: Cell, src) -> None:
                 "home_q", f"joint {i + 1} must be within [{lo}, {hi}] rad (the FR3's), got {q}"
             )
     _check_detailed_view(cell, src)
+    _check_safety(cell, src)
+
+
+def _check_safety(cell: Cell, src) -> None:
+    """The workspace must be a box holding the taught poses; the reflexes must be ordered."""
+    box = cell.safety.workspace
+    for axis, (lo, hi) in enumerate(zip(box.low, box.high, strict=True)):
+        if lo >= hi:
+            raise src.error(
+                "safety.workspace.high",
+                f"must be above safety.workspace.low on every axis, got {list(box.high)} "
+                f"(low {list(box.low)}, axis {'xyz'[axis]})",
+            )
+    board = cell.board.pose.matrix()
+    for name, pose in (
+        ("taught.global_view", cell.taught.global_view.matrix()),
+        ("taught.detailed_view", cell.taught.detailed_view.matrix()),
+        ("board.slot_pose", cell.seated_in_board()),
+    ):
+        p = (board @ pose)[:3, 3]
+        if np.any(p < box.low) or np.any(p > box.high):
+            raise src.error(
+                "safety.workspace",
+                f"must hold the tool point at {name} (base frame "
+                f"{[round(float(v), 3) for v in p]} m), got low {list(box.low)}, high "
+                f"{list(box.high)}",
+            )
+    franka = cell.franka
+    for low, high in (("contact_torque", "collision_torque"), ("contact_force", "collision_force")):
+        lows, highs = getattr(franka, low), getattr(franka, high)
+        if min(lows) <= 0 or any(h < lo for lo, h in zip(lows, highs, strict=True)):
+            raise src.error(
+                f"franka.{high}",
+                f"must be >= franka.{low} ({list(lows)}), both > 0, got {list(highs)}",
+            )
 
 
 DETAILED_VIEW_ATOL = 0.002  # [m] the detailed view's edge off the slot's axis

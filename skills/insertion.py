@@ -24,7 +24,7 @@ from skills.runner import JsonLog, attempt_counts, run_tree
 from skills.sim import uncertainty
 from skills.teach import load_teach
 from skills.transforms import pose_matrix
-from skills.trees import load_tree
+from skills.trees import load_tree, motion_phases
 
 HAND_MADE = "hand-made"
 
@@ -81,6 +81,7 @@ def run_insertion(
     on_change: Callable | None = None,
     moved: bool = True,
     teach_dir: Path | None = None,
+    motion_only: bool = False,
 ) -> InsertionResult:
     """Run the tree once on a fresh simulated cell; write the run folder.
 
@@ -93,6 +94,7 @@ def run_insertion(
         on_change: called with the tree's root when a node's status changes.
         moved: draw the board pose (else the board stays at its taught pose).
         teach_dir: the teach data to use (default: the cell's own).
+        motion_only: run only the tree's motion nodes (:func:`skills.trees.motion_phases`).
 
     Raises:
         SkillsError: bad tree, missing teach data or policy (the message says what to run).
@@ -101,6 +103,8 @@ def run_insertion(
     table = choose_policy(cell, policy)
     py_trees.blackboard.Blackboard.clear()
     root = load_tree(tree_path)
+    if motion_only:
+        root = motion_phases(root)
     rng = np.random.default_rng(seed)
     board, offset = draw_board_pose(cell, rng) if moved else (cell.board.pose.matrix(), (0, 0, 0))
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")

@@ -371,6 +371,34 @@ def load_xml_tree(path: str | Path) -> py_trees.behaviour.Behaviour:
     return load(path)
 
 
+def motion_phases(root: py_trees.behaviour.Behaviour) -> py_trees.behaviour.Behaviour:
+    """Keep only the tree's motion nodes (``MOTION``: moves through free space, needing neither
+    camera nor contact), in their places; composites and decorators left empty go too.
+
+    For a robot with no camera and nothing to insert into (a first run on a real arm, or
+    franky-sim): the same tree file, its moves only. A ``{board_correction}`` no node writes
+    leaves the board where it was taught.
+
+    Raises:
+        ConfigError: the tree has no motion node.
+    """
+    kept = _keep_motion(root)
+    if kept is None:
+        raise ConfigError(f"the tree '{root.name}' has no motion node (MoveToPose, ...)")
+    return kept
+
+
+def _keep_motion(node):
+    if isinstance(node, py_trees.composites.Composite):
+        for child in list(node.children):
+            if _keep_motion(child) is None:
+                node.remove_child(child)
+        return node if node.children else None
+    if isinstance(node, py_trees.decorators.Decorator):
+        return node if _keep_motion(node.decorated) is not None else None
+    return node if getattr(node, "MOTION", False) else None
+
+
 def structure(root: py_trees.behaviour.Behaviour) -> tuple:
     """Return a comparable description of a tree: types, base names, port wiring and constants.
 

@@ -1,6 +1,8 @@
 """Run a skill tree on the simulated cell: ``tools/run.py trees/insert.yaml --cell cells/ram.yaml``.
 
-``--demo robot`` runs the open-loop robot demo instead (above the slot, descend, press).
+``--robot franka --host ADDRESS`` runs it on a real Franka (or franky-sim) instead;
+``--motion-only`` keeps only the tree's moves (no camera, no contact). ``--demo robot`` runs
+the open-loop robot demo (above the slot, descend, press).
 """
 
 from __future__ import annotations
@@ -32,11 +34,35 @@ def _args(argv):
     parser.add_argument("--quiet", action="store_true", help="do not draw the tree as it ticks")
     parser.add_argument("--picture", type=Path, help="demo: also save a PNG of the cell")
     parser.add_argument(
+        "--robot",
+        choices=["sim", "franka"],
+        default="sim",
+        help="sim: the MuJoCo cell (default); franka: a Franka FR3/Panda (or franky-sim) at --host",
+    )
+    parser.add_argument("--host", help="the Franka's FCI address (with --robot franka)")
+    parser.add_argument(
+        "--camera",
+        choices=["none", "realsense"],
+        default="none",
+        help="franka: the wrist camera (default none: only --motion-only or trees without vision)",
+    )
+    parser.add_argument(
+        "--motion-only",
+        action="store_true",
+        help="run only the tree's motion nodes (moves through free space)",
+    )
+    parser.add_argument(
         "--json", action="store_true", help="print one JSON object as the last line"
     )
     args = parser.parse_args(argv)
     if (args.tree is None) == (args.demo is None):
         parser.error("give a tree file or --demo robot (one of them)")
+    if args.robot == "franka" and not args.host:
+        parser.error("--robot franka needs --host ADDRESS (the robot's FCI address)")
+    if args.robot == "franka" and args.demo:
+        parser.error("--demo runs in simulation only")
+    if args.host and args.robot != "franka":
+        parser.error("--host is for --robot franka")
     return args
 
 
@@ -53,7 +79,50 @@ def main(argv=None) -> int:
     note_first_compile()
     if args.demo:
         return _demo(cell, args)
+    if args.robot == "franka":
+        return _franka(cell, args)
     return _tree(cell, args)
+
+
+def _franka(cell, args) -> int:
+    from skills.display import tree_text
+    from skills.errors import SkillsError
+    from skills.hardware import run_on_franka
+
+    def show(root):
+        if not args.quiet:
+            print(tree_text(root) + "\n", flush=True)
+
+    try:
+        result = run_on_franka(
+            cell,
+            args.tree,
+            args.host,
+            args.runs,
+            args.policy,
+            motion_only=args.motion_only,
+            camera=args.camera,
+            on_change=show,
+        )
+    except SkillsError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    x, y, z = (v * 1000 for v in result.final_xyz)
+    print(
+        f"{result.status}: {result.message}; {result.robot_s:.1f} s of robot time in "
+        f"{result.wall_s:.1f} s; tool point at ({x:.1f}, {y:.1f}, {z:.1f}) mm"
+    )
+    print(
+        f"control loop: {result.ticks} ticks, {result.late_ticks} late; compute per tick "
+        f"{result.client_us_median:.0f} us median, {result.client_us_p99:.0f} us p99; "
+        f"priority {result.priority}"
+    )
+    print(f"run folder: {result.run_dir} (log.jsonl, wrench.png, tree.png, summary.json)")
+    if args.json:
+        from dataclasses import asdict
+
+        print(json.dumps(asdict(result)))
+    return 0 if result.success else 1
 
 
 def _tree(cell, args) -> int:
@@ -74,12 +143,20 @@ def _tree(cell, args) -> int:
             args.policy,
             on_change=show,
             moved=not args.fixed_board,
+            motion_only=args.motion_only,
         )
     except SkillsError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     dx, dy, yaw = result.board_offset
     verdict = "SEATED" if result.seated_truth else "NOT SEATED"
+    if args.motion_only:
+        print(
+            f"MOTION PHASES {'DONE' if result.success else 'FAILED'}: {result.message}; "
+            f"{result.sim_s:.1f} s simulated in {result.wall_s:.1f} s"
+        )
+        print(f"run folder: {result.run_dir} (log.jsonl, wrench.png, tree.png, summary.json)")
+        return 0 if result.success else 1
     print(
         f"{verdict}: inserted depth {result.inserted_depth_mm:.2f} mm (seated at >= "
         f"{cell.slot.success_depth * 1000:.1f} mm); the robot says "

@@ -39,6 +39,7 @@ class SkillNode(BehaviourWithPorts):
     """
 
     NEEDS: tuple[str, ...] = ("robot", "cell")
+    MOTION: bool = False  # the node only moves the arm through free space (no camera, no contact)
     LIMITS: dict[str, tuple[float, float]] = {}  # port: (lowest, highest) the node accepts
 
     def __init__(self, name: str, behaviour_class_name: str | None = None, **kwargs: Any):

@@ -18,6 +18,7 @@ SETTLE_TIME = 1.0  # [s] allowed after the set-point arrived
 class MoveToPose(SkillNode):
     """Move the tool point to a taught pose (``global_view``, ``detailed_view``, ``seated``)."""
 
+    MOTION = True
     NEEDS = ("robot", "cell")
     LIMITS = {"speed": (1e-4, 1.0), "timeout": (0.01, 600.0)}
     INPUT_PORTS = {

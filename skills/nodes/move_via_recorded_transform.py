@@ -24,6 +24,7 @@ class MoveViaRecordedTransform(SkillNode):
     (an M.2 module held at its end, tilted with its socket) through the board.
     """
 
+    MOTION = True
     NEEDS = ("robot", "cell", "teach")
     LIMITS = {"speed": (1e-4, 1.0), "approach": (0.0, 0.2), "timeout": (0.01, 600.0)}
     INPUT_PORTS = {

@@ -49,10 +49,11 @@ class ImpedanceCommands:
         s = self._loop
         code = int(s.ints[1])
         s.ints[1] = loop.NO_EVENT
+        limit = code == loop.LIMIT
         self._result = MotionResult(
             self._kind,
-            MotionStatus.SUCCEEDED,
-            loop.EVENT_REASONS[code],
+            MotionStatus.FAILED if limit else MotionStatus.SUCCEEDED,
+            loop.breach_reason(s.breach, float(s.event[0])) if limit else loop.EVENT_REASONS[code],
             float(s.event[0] - self._command_t0),
             float(s.event[1]),
             s.event[2:].copy(),

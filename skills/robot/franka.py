@@ -1,218 +1,258 @@
 """A real Franka (FR3 / Panda) behind the Robot protocol, on pylibfranka (extra ``franka``).
 
-The robot's own 1 kHz torque session runs in a thread: each tick reads the state
-(``readOnce``), computes the shared impedance law and set-points of
-:mod:`skills.robot.mujoco_loop` (``command``) from the robot's pose, Jacobian and external
-wrench, and writes the torques (``writeOnce``). The robot compensates gravity itself, so the
-command carries none. :meth:`advance` sleeps while that loop runs.
+The robot's own 1 kHz torque session runs in a control process of its own
+(:mod:`skills.robot.franka_loop`): each tick reads the state (``readOnce``), computes the
+shared impedance law and set-points of :mod:`skills.robot.mujoco_loop` (``command``) from the
+robot's pose, its model's Jacobian and its external wrench estimate, and writes the torques
+(``writeOnce``). The robot compensates gravity itself, so the command carries none. This side
+writes the commands (the same :class:`ImpedanceCommands` as the simulated arm) into the memory
+both processes share, and :meth:`advance` sleeps while the loop runs.
+
+Collision behaviour comes from the cell's ``franka`` section, the load from its part; the
+cell's ``safety`` limits (force, workspace) are checked by the loop at every tick, as in
+simulation, and the torque rate is limited there.
 
 Timing: franky-sim never enforces it, a real robot stops with a communication error. The loop
-watches itself: a tick that comes more than ``late_after`` after the last one is counted late,
-and a gap of ``stall_after`` ends the session as a fault. Any fault (a libfranka exception, a
-stall) stops the loop; the running command then fails with the reason, and every later command
-fails at once until :meth:`recover`.
+watches itself: a tick more than ``late_after`` after the one before is counted late, and a gap
+of ``stall_after`` ends the session as a fault. This side watches the loop in turn: robot time
+that stops for ``stall_after`` + 1 s, or a control process that ends, is a fault too. After a
+fault the running command fails with the reason, and every later command fails at once until
+:meth:`recover`.
 """
 
 from __future__ import annotations
 
-import threading
+import ctypes
+import multiprocessing
 import time
 
 import numpy as np
 
 from skills.cell import Cell
 from skills.control import fr3
-from skills.control.chain import chain_from_pinocchio, new_terms
+from skills.control.chain import chain_from_pinocchio
 from skills.control.model import ArmModel
-from skills.control.wrench import new_observer
 from skills.errors import RobotError
+from skills.robot import franka_loop as fl
 from skills.robot import mujoco_loop as loop
 from skills.robot.commands import ImpedanceCommands
-from skills.robot.interface import MotionResult, MotionStatus, RGBDFrame, RobotState
+from skills.robot.interface import Camera, MotionResult, MotionStatus, RGBDFrame, RobotState
 
 LATE_AFTER = 0.002  # [s] a tick later than this after the last one is late
 STALL_AFTER = 0.05  # [s] a gap this long ends the session (a real robot aborts at ~20 ms)
+CONNECT_TIMEOUT = 30.0  # [s] to start the control process, connect and compile
+POLL = 0.0005  # [s] how often advance() looks at the robot's time
 
 
-def _matrix(values, rows: int, cols: int) -> np.ndarray:
-    return np.array(values, float).reshape(rows, cols, order="F")
+def part_load(cell: Cell) -> tuple[float, tuple, tuple]:
+    """The part as libfranka's load: mass, centre of mass in the flange frame, inertia.
+
+    The part hangs along the tool axis: its centre is half its height back from the insertion
+    edge, which is ``part.tcp_to_edge`` beyond the tool point (the hand's 0.1034 m).
+    """
+    part = cell.part
+    z = fr3.TCP_OFFSET + part.tcp_to_edge - part.height / 2
+    m = part.mass
+    # a thin plate: width along the hand's y after its -45 deg, height along z
+    ixx = m * (part.width**2 + part.height**2) / 12
+    iyy = m * (part.thickness**2 + part.height**2) / 12
+    izz = m * (part.width**2 + part.thickness**2) / 12
+    return m, (0.0, 0.0, z), (ixx, 0.0, 0.0, 0.0, iyy, 0.0, 0.0, 0.0, izz)
+
+
+def loop_params(cell: Cell) -> loop.Params:
+    """The compiled loop's constants for a real arm (no observer, no simulated sensors)."""
+    arm = ArmModel()  # unused by the command half of the loop; the robot has its own model
+    return loop.Params(
+        chain_from_pinocchio(arm.model, arm.frame),
+        0.001,
+        np.array(fr3.TORQUE_LIMITS, float),
+        float(cell.controller.torque_rate_limit),
+        1.0,
+        1.0,
+        np.zeros(7),
+        np.zeros(7, np.int64),
+        0,
+        0.005,
+        *loop.safety_params(cell),
+    )
 
 
 class FrankaRobot(ImpedanceCommands):
-    """A Franka arm at ``host`` (FCI), torque-controlled from this process.
+    """A Franka arm at ``host`` (FCI), torque-controlled from a control process.
 
     Args:
-        cell: the cell (controller limits, press settings).
+        cell: the cell (controller limits, press settings, safety limits, reflexes, the part).
         host: the robot's (or franky-sim's) address.
         stall_after: watchdog limit [s] between two ticks.
+        late_after: a tick later than this [s] after the one before counts as late.
+        camera: the eye-in-hand camera (:class:`~skills.robot.interface.Camera`), if any.
     """
 
-    def __init__(self, cell: Cell, host: str, stall_after: float = STALL_AFTER):
-        try:
-            import pylibfranka as plf
-        except ImportError as exc:
-            raise RobotError(
-                "the Franka backend needs pylibfranka: pip install -e '.[franka]'"
-            ) from exc
-        self._plf = plf
+    def __init__(
+        self,
+        cell: Cell,
+        host: str,
+        stall_after: float = STALL_AFTER,
+        late_after: float = LATE_AFTER,
+        camera: Camera | None = None,
+    ):
         self.cell = cell
+        self.camera = camera
         self.host = host
         self.stall_after = stall_after
-        try:
-            self._robot = plf.Robot(host, plf.RealtimeConfig.kIgnore)
-            self._model = self._robot.load_model()
-        except (RuntimeError, plf.FrankaException) as exc:
-            raise RobotError(f"cannot connect to the Franka at {host}: {exc}") from exc
-        ctrl = cell.controller
-        arm = ArmModel()  # unused by the command half of the loop; the robot has its own model
-        self._params = loop.Params(
-            chain_from_pinocchio(arm.model, arm.frame),
-            0.001,
-            np.array(fr3.TORQUE_LIMITS, float),
-            ctrl.torque_rate_limit,
-            1.0,
-            1.0,
-            np.zeros(7),
-            np.zeros(7, np.int64),
-            0,
-            0.005,
+        f = cell.franka
+        settings = fl.Settings(
+            (f.contact_torque, f.collision_torque, f.contact_force, f.collision_force),
+            part_load(cell),
+            late_after,
+            stall_after,
         )
-        self._loop = loop.new_state(new_terms(), new_observer())
-        # compile (or load from numba's cache) before the session: a first tick must be quick
-        loop.command(self._params, loop.new_state(new_terms(), new_observer()), 0.0)
-        self._lock = threading.RLock()
-        self._wake = threading.Event()  # set by the loop when robot time reaches _wake_at
-        self._wake_at = 0.0
-        self._time = 0.0
+        ctx = multiprocessing.get_context("spawn")  # no fork of a process with threads
+        self._buffer = ctx.RawArray(ctypes.c_uint8, fl.block_size())
+        self._shared = fl.attach(self._buffer, initialise=True)
+        self._loop = self._shared.state
+        self._status = self._shared.status
+        self._lock = ctx.RLock()
+        self._conn, child = ctx.Pipe()
+        self._process = ctx.Process(
+            target=fl.serve,
+            args=(host, loop_params(cell), settings, self._buffer, self._lock, child),
+            name="franka-control",
+            daemon=True,
+        )
+        self._process.start()
+        self._closed = False
+        child.close()
         self._fault = ""
-        self._ticks = self._late = 0
-        self._tick_us: list[float] = []
-        self._q = np.zeros(7)
-        self._dq = np.zeros(7)
+        try:
+            self.priority = self._request(None, "ready", CONNECT_TIMEOUT)
+        except RobotError:
+            self.close()
+            raise
         self._reset_result()
-        self.set_stiffness(ctrl.translational_stiffness, ctrl.rotational_stiffness)
-        self._start_loop()
+        self.set_stiffness(cell.controller.translational_stiffness, cell.controller.rotational_stiffness)
+        self._start_session()
 
-    # --- the torque session ----------------------------------------------------------------
+    # --- the control process ---------------------------------------------------------------
+
+    def _request(self, request: str | None, expect: str, timeout: float) -> str:
+        """Send ``request`` (None: only listen), wait for the answer ``expect``, return its
+        message."""
+        try:
+            if request is not None:
+                self._conn.send(request)
+            if not self._conn.poll(timeout):
+                raise RobotError(f"the control process did not answer {request or 'start'!r}")
+            kind, message = self._conn.recv()
+        except (EOFError, OSError, BrokenPipeError):
+            raise RobotError(f"the control process ended ({self._exit_reason()})") from None
+        if kind != expect:
+            raise RobotError(message)
+        return message
+
+    def _exit_reason(self) -> str:
+        code = self._process.exitcode
+        return "still running" if code is None else f"exit code {code}"
+
+    def _start_session(self) -> None:
+        self._fault = ""
+        self._request("session", "started", 10.0)
+        self._wall_seen = time.perf_counter()
+        self._time_seen = self._status[fl.TIME]
 
     def _now(self) -> float:
-        return self._time
+        return float(self._status[fl.TIME])
 
     def _guard(self):
         return self._lock
 
-    def _measure(self, rs) -> None:
-        """Put one robot state into the loop state (pose, Jacobian, twist, wrench)."""
-        s = self._loop
-        s.terms.T[:, :] = _matrix(rs.O_T_EE, 4, 4)
-        s.terms.J[:, :] = _matrix(self._model.zero_jacobian(rs), 6, 7)
-        self._q[:] = rs.q
-        self._dq[:] = rs.dq
-        s.twist[:] = s.terms.J @ self._dq
-        # K_F_ext_hat_K is the wrench the environment exerts, in the stiffness frame (= EE)
-        s.wrench[:] = np.asarray(rs.K_F_ext_hat_K, float)
-
-    def _start_loop(self) -> None:
-        rs = self._robot.read_once()
-        with self._lock:
-            self._measure(rs)
-            self._loop.T_sp[:, :] = self._loop.terms.T
-            self._loop.tau[:] = 0.0
-        self._stop = threading.Event()
-        self._started = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="franka-1kHz", daemon=True)
-        self._thread.start()
-        self._started.wait(5.0)
-
-    def _run(self) -> None:
-        plf = self._plf
-        try:
-            ctrl = self._robot.start_torque_control()
-            rs, dt = ctrl.readOnce()
-            last = time.perf_counter()
-            self._started.set()
-            while True:
-                now = time.perf_counter()
-                gap = now - last
-                last = now
-                self._ticks += 1
-                if self._ticks > 1 and gap > LATE_AFTER:
-                    self._late += 1
-                if self._ticks > 1 and gap > self.stall_after:
-                    raise RobotError(f"control loop stalled for {gap * 1000:.0f} ms")
-                with self._lock:
-                    self._time += dt.to_sec()
-                    self._measure(rs)
-                    tau = loop.command(self._params, self._loop, self._time)
-                    if self._loop.ints[1] != loop.NO_EVENT:
-                        self._take_event()
-                    if self._time >= self._wake_at:
-                        self._wake.set()
-                done = self._stop.is_set()
-                out = plf.Torques([0.0] * 7 if done else tau.tolist())
-                out.motion_finished = done
-                ctrl.writeOnce(out)
-                self._tick_us.append((time.perf_counter() - now) * 1e6)
-                if done:
-                    return  # never readOnce after the last command
-                rs, dt = ctrl.readOnce()
-        except (RuntimeError, plf.FrankaException, RobotError) as exc:
-            self._failed(f"{type(exc).__name__}: {exc}")
-        finally:
-            self._started.set()
+    def _poll(self) -> None:
+        """Take the loop's event and notice a fault (the session ended, or time stopped)."""
+        if self._loop.ints[1] != loop.NO_EVENT:  # only the loop sets it: look before locking
+            with self._lock:
+                if self._result.status is MotionStatus.RUNNING:
+                    self._take_event()
+                else:  # the command it ended was stopped already
+                    self._loop.ints[1] = loop.NO_EVENT
+        if self._fault:
+            return
+        if self._status[fl.FAULT_LEN] > 0:
+            self._failed(fl.read_fault(self._shared))
+        elif not self._process.is_alive():
+            self._failed(f"the control process ended ({self._exit_reason()})")
+        elif self._status[fl.RUNNING] == 0:
+            self._failed("the torque session has ended")
+        else:
+            t = self._status[fl.TIME]
+            wall = time.perf_counter()
+            if t != self._time_seen:
+                self._time_seen, self._wall_seen = t, wall
+            elif wall - self._wall_seen > self.stall_after + 1.0:
+                self._failed(f"no robot time passed for {wall - self._wall_seen:.1f} s")
 
     def _failed(self, reason: str) -> None:
-        with self._lock:
-            self._fault = reason
-            self._wake.set()
-            if self._result.status is MotionStatus.RUNNING:
-                self._result = MotionResult(
-                    self._kind, MotionStatus.FAILED, reason, self._time - self._command_t0
-                )
+        self._fault = reason
+        if self._result.status is MotionStatus.RUNNING:
+            self._result = MotionResult(
+                self._kind, MotionStatus.FAILED, reason, self._now() - self._command_t0
+            )
 
     @property
     def fault(self) -> str:
         """Why the torque session ended ('' while it runs)."""
+        self._poll()
         return self._fault
 
+    def inject_stall(self, seconds: float) -> None:
+        """Hold the control loop up for ``seconds`` once (tests of the watchdog)."""
+        self._status[fl.STALL] = seconds
+
     def timing(self) -> dict:
-        """Ticks so far, late ticks, and the loop's own compute time per tick [us]."""
-        us = np.array(self._tick_us[1:] or [0.0])
+        """Ticks of this session, late and busy ticks, and the loop's compute time [us]."""
+        ticks = int(self._status[fl.TICKS])
+        n = min(ticks, fl.TICK_RING - 1)
+        us = self._shared.tick_us[1 : n + 1] if ticks < fl.TICK_RING else self._shared.tick_us
+        us = us[us > 0] if us.size else np.zeros(1)
         return {
-            "ticks": self._ticks,
-            "late": self._late,
-            "client_us_median": float(np.median(us)),
-            "client_us_p99": float(np.percentile(us, 99)),
+            "ticks": ticks,
+            "late": int(self._status[fl.LATE]),
+            "busy": int(self._status[fl.BUSY]),
+            "max_gap_ms": float(self._status[fl.MAX_GAP] * 1000),
+            "client_us_median": float(np.median(us)) if us.size else 0.0,
+            "client_us_p99": float(np.percentile(us, 99)) if us.size else 0.0,
         }
 
     def recover(self) -> None:
         """Run libfranka's automatic error recovery and start a new torque session."""
-        self.close()
-        try:
-            self._robot.automatic_error_recovery()
-        except (RuntimeError, self._plf.FrankaException) as exc:
-            raise RobotError(f"error recovery failed: {exc}") from exc
-        self._fault = ""
-        self._ticks = self._late = 0
-        self._reset_result()
-        self._start_loop()
+        self._end_session()
+        self._request("recover", "ok", 10.0)
+        with self._lock:
+            self._reset_result()
+        self._start_session()
 
     # --- the protocol ----------------------------------------------------------------------
 
     def _start(self, kind: str) -> None:
+        self._poll()  # an event of the command before belongs to it
         super()._start(kind)
         if self._fault:
             self._result = MotionResult(kind, MotionStatus.FAILED, self._fault)
 
     def advance(self, period: float) -> None:
-        """Let ``period`` seconds of robot time pass while the torque loop runs (the loop wakes
-        this thread when the time has come, so it does not compete for the interpreter)."""
-        limit = 10 * period + 1.0
-        with self._lock:
-            self._wake.clear()
-            self._wake_at = self._time + period
-        if not self._wake.wait(limit) and not self._fault:
-            self._failed(f"no robot time passed for {limit:.1f} s")
+        """Let ``period`` seconds of robot time pass while the torque loop runs (returns early
+        on a fault)."""
+        until = self._now() + period
+        while True:
+            self._poll()
+            left = until - self._now()
+            if self._fault or left <= 0:
+                return
+            time.sleep(min(max(left / 2, POLL), 0.005))
+
+    def motion(self) -> MotionResult:
+        self._poll()
+        return self._result
 
     def wrench_ee(self) -> np.ndarray:
         """Return the robot's estimated external wrench at the EE, EE frame [N, Nm]."""
@@ -223,22 +263,46 @@ class FrankaRobot(ImpedanceCommands):
         """Return the robot's state as the loop last read it."""
         with self._lock:
             return RobotState(
-                self._time,
-                self._q.copy(),
-                self._dq.copy(),
+                self._now(),
+                self._shared.q.copy(),
+                self._shared.dq.copy(),
                 self._loop.terms.T.copy(),
                 self._loop.twist.copy(),
                 self._loop.wrench.copy(),
             )
 
     def capture(self) -> RGBDFrame:
-        raise RobotError("no camera is configured for the Franka backend yet")
+        """Return a frame of the camera, stamped with the pose and time it was taken at."""
+        if self.camera is None:
+            raise RobotError("no camera: give FrankaRobot a camera (tools/run.py --camera realsense)")
+        state = self.state()
+        return self.camera.capture(state.pose_ee_in_base, state.time)
+
+    def _end_session(self) -> None:
+        if self._process.is_alive() and self._status[fl.RUNNING] > 0:
+            self._status[fl.STOP] = 1.0
+            deadline = time.perf_counter() + 3.0
+            while self._status[fl.RUNNING] > 0 and time.perf_counter() < deadline:
+                time.sleep(0.001)
 
     def close(self) -> None:
-        """Finish the torque session (the robot holds with its own brakes and controller)."""
-        if getattr(self, "_thread", None) is not None and self._thread.is_alive():
-            self._stop.set()
-            self._thread.join(2.0)
+        """Finish the torque session (the robot then holds itself) and end the control process."""
+        if getattr(self, "_closed", True):
+            return
+        self._closed = True
+        self._end_session()
+        if self._process.is_alive():
+            try:
+                self._conn.send("quit")
+            except (OSError, BrokenPipeError):
+                pass
+            self._process.join(3.0)
+        if self._process.is_alive():  # stuck in libfranka: do not leave it behind
+            self._process.kill()
+            self._process.join(2.0)
+        self._conn.close()
+        if self.camera is not None:
+            self.camera.close()
 
     def __enter__(self) -> FrankaRobot:
         return self

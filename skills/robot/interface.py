@@ -64,6 +64,20 @@ class RGBDFrame:
 
 
 @runtime_checkable
+class Camera(Protocol):
+    """An eye-in-hand RGB-D camera: the simulated one (:class:`skills.sim.camera.SimCamera`) or
+    a RealSense (:class:`skills.robot.realsense.RealSenseCamera`)."""
+
+    def capture(self, pose_ee_in_base: np.ndarray, time: float) -> RGBDFrame:
+        """Return a frame, stamped with the EE pose and robot time it was taken at."""
+        ...
+
+    def close(self) -> None:
+        """Release the device."""
+        ...
+
+
+@runtime_checkable
 class Robot(Protocol):
     """A torque-controlled arm with a 1 kHz Cartesian impedance controller underneath.
 

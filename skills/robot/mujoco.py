@@ -99,6 +99,7 @@ class MujocoRobot(ImpedanceCommands):
             ),
             int(self.model.sensor("part_board_contact").adr[0]),
             PRESS_SPEED,
+            *loop.safety_params(cell),
         )
         self._loop = loop.new_state(new_terms(), new_observer())
         d = self.data

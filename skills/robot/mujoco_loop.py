@@ -28,8 +28,15 @@ HOLD, MOVE, PRESS = 0, 1, 2  # modes
 PRESS_KI = 10.0  # [1/s] integral gain of the press's force loop
 PRESS_CONTACT = 0.5  # the force loop acts once the estimate is past this share of the force
 PRESS_I_MAX = 0.4  # its correction is at most this share of the force
-NO_EVENT, REACHED, FORCE, TRAVEL, TIMEOUT = 0, 1, 2, 3, 4  # events
-EVENT_REASONS = {REACHED: "reached", FORCE: "force", TRAVEL: "travel", TIMEOUT: "timeout"}
+NO_EVENT, REACHED, FORCE, TRAVEL, TIMEOUT, LIMIT = 0, 1, 2, 3, 4, 5  # events
+EVENT_REASONS = {
+    REACHED: "reached",
+    FORCE: "force",
+    TRAVEL: "travel",
+    TIMEOUT: "timeout",
+    LIMIT: "limit",
+}
+FORCE_LIMIT, WORKSPACE_LIMIT = 1, 2  # kinds of breach (state.breach[0])
 
 
 def mj_step_function():
@@ -62,6 +69,8 @@ class Params(NamedTuple):
     torque_adr: np.ndarray  # (7,) sensordata index of each joint torque (site z)
     contact_adr: int  # sensordata index of the part-board contact sensor
     press_speed: float  # [m/s] free-space speed of a press
+    force_limit: float  # [N] estimated contact force that stops a motion
+    workspace: np.ndarray  # (2, 3) [m] lowest and highest tool point, base frame
 
 
 class State(NamedTuple):
@@ -88,6 +97,28 @@ class State(NamedTuple):
     T_start: np.ndarray  # (4, 4) trajectory start
     event: np.ndarray  # (8,) time, travel, wrench (6) at the event
     peak_force: np.ndarray  # (1,) [N] true contact force, peak since reset
+    breach: np.ndarray  # (4,) kind, value, limit, axis of the limit that stopped a motion
+
+
+def safety_params(cell) -> tuple[float, np.ndarray]:
+    """Return the cell's (force limit, workspace box) as :class:`Params` holds them."""
+    box = cell.safety.workspace
+    return float(cell.safety.max_force), np.array([box.low, box.high], float)
+
+
+def breach_reason(breach: np.ndarray, t: float) -> str:
+    """Say which limit stopped a motion, with the value and the time."""
+    kind, value, limit, axis = breach
+    if kind == FORCE_LIMIT:
+        return (
+            f"force limit: the estimated contact force reached {value:.1f} N, over the cell's "
+            f"safety.max_force of {limit:.0f} N, at t = {t:.3f} s; holding there"
+        )
+    side = "low" if value < limit else "high"
+    return (
+        f"workspace limit: the tool point's {'xyz'[int(axis)]} reached {value:.4f} m, past "
+        f"safety.workspace.{side} ({limit:.4f} m), at t = {t:.3f} s; holding there"
+    )
 
 
 def new_state(terms: Terms, observer: ObserverState) -> State:
@@ -111,6 +142,7 @@ def new_state(terms: Terms, observer: ObserverState) -> State:
         np.eye(4),
         np.zeros(8),
         np.zeros(1),
+        np.zeros(4),
     )
 
 
@@ -272,6 +304,34 @@ def tick(params, state, q, dq, tau_joint, t):
 
 
 @njit(cache=True)
+def _breach(state, kind, value, limit, axis):
+    state.breach[0] = kind
+    state.breach[1] = value
+    state.breach[2] = limit
+    state.breach[3] = axis
+
+
+@njit(cache=True)
+def _breached(params, state):
+    """Record and return whether the estimated force or the tool point is past a limit."""
+    w = state.wrench
+    force = np.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+    if force > params.force_limit:
+        _breach(state, FORCE_LIMIT, force, params.force_limit, -1)
+        return True
+    T = state.terms.T
+    for r in range(3):
+        low, high = params.workspace[0, r], params.workspace[1, r]
+        if T[r, 3] < low:
+            _breach(state, WORKSPACE_LIMIT, T[r, 3], low, r)
+            return True
+        if T[r, 3] > high:
+            _breach(state, WORKSPACE_LIMIT, T[r, 3], high, r)
+            return True
+    return False
+
+
+@njit(cache=True)
 def command(params, state, t):
     """The command half of a tick: advance the set-point, then the impedance law [Nm].
 
@@ -280,7 +340,10 @@ def command(params, state, t):
     """
     T = state.terms.T
     mode = state.ints[0]
-    if mode == MOVE:
+    if mode != HOLD and _breached(params, state):
+        _event(state, LIMIT, t, 0.0)  # hold still where the arm is, stiffness kept
+        state.T_sp[:, :] = T
+    elif mode == MOVE:
         _move_setpoint(state, t)
     elif mode == PRESS:
         _press_setpoint(params, state, t)

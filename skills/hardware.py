@@ -1,0 +1,109 @@
+"""A tree on a real Franka (or franky-sim): the same tree file and cell, the Franka backend.
+
+The run folder holds the same ``log.jsonl``, ``tree.png`` and ``wrench.png`` as a simulated
+run (no simulator truth: there is none), and ``summary.json`` with the loop's timing.
+"""
+
+from __future__ import annotations
+
+import datetime
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import py_trees
+
+from skills.cell import Cell
+from skills.files import write_json_atomic
+from skills.runner import JsonLog, run_tree
+from skills.teach import load_teach
+from skills.trees import load_tree, motion_phases
+
+
+@dataclass(frozen=True)
+class HardwareResult:
+    """How the tree ended on the arm, and how the control loop kept time."""
+
+    success: bool
+    status: str
+    message: str
+    robot_s: float
+    wall_s: float
+    final_xyz: tuple[float, float, float]  # [m] tool point, base frame
+    ticks: int
+    late_ticks: int
+    client_us_median: float
+    client_us_p99: float
+    priority: str
+    run_dir: str
+
+
+def run_on_franka(
+    cell: Cell,
+    tree_path: Path,
+    host: str,
+    runs_root: Path = Path("runs"),
+    policy: str | None = None,
+    motion_only: bool = False,
+    camera: str = "none",
+    on_change: Callable | None = None,
+) -> HardwareResult:
+    """Run the tree once on the Franka at ``host``; write the run folder.
+
+    Args:
+        camera: ``realsense`` for a RealSense on the wrist, ``none`` for no camera (then only
+            trees without vision nodes, or ``motion_only``, can run).
+        motion_only: run only the tree's motion nodes.
+
+    Raises:
+        SkillsError: bad tree, missing teach data or policy, no robot or camera at the address.
+    """
+    from skills.insertion import choose_policy
+    from skills.robot.franka import FrankaRobot
+
+    teach = load_teach(cell)
+    table = None if motion_only else choose_policy(cell, policy)
+    py_trees.blackboard.Blackboard.clear()
+    root = load_tree(tree_path)
+    if motion_only:
+        root = motion_phases(root)
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    run_dir = Path(runs_root) / f"{cell.name}-franka-{stamp}"
+    eye = None
+    if camera == "realsense":
+        from skills.robot.realsense import RealSenseCamera
+
+        eye = RealSenseCamera(cell)
+    log = JsonLog(run_dir / "log.jsonl")
+    try:
+        with FrankaRobot(cell, host, camera=eye) as robot:
+            setup = {"cell": cell, "rng": np.random.default_rng(0), "teach": teach}
+            if table is not None:
+                setup["policy"] = table
+            result = run_tree(root, robot, setup, log=log, on_change=on_change)
+            timing = robot.timing()
+            final = robot.state().pose_ee_in_base[:3, 3]
+            priority = robot.priority
+    finally:
+        log.close()
+    outcome = HardwareResult(
+        result.status == "SUCCESS",
+        result.status,
+        result.message,
+        round(result.sim_s, 3),
+        round(result.wall_s, 3),
+        tuple(round(float(v), 5) for v in final),
+        timing["ticks"],
+        timing["late"],
+        round(timing["client_us_median"], 1),
+        round(timing["client_us_p99"], 1),
+        priority,
+        str(run_dir),
+    )
+    write_json_atomic(run_dir / "summary.json", asdict(outcome))
+    from skills.plots import plot_tree, plot_wrench
+
+    plot_wrench(run_dir / "log.jsonl", run_dir / "wrench.png", cell)
+    plot_tree(root, run_dir / "tree.png")
+    return outcome

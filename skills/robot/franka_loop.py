@@ -1,0 +1,272 @@
+"""The Franka's 1 kHz torque session, in a process of its own, and the memory it shares.
+
+The session runs apart from the process that runs the tree: ``readOnce`` holds the Python
+interpreter while it waits for the robot, and a tree, a camera or a plot in the same
+interpreter would make the loop late. The two processes share one block of memory that holds
+the compiled loop's :class:`~skills.robot.mujoco_loop.State` (set-point, command, stiffness,
+the measurement and the events) and a status block (robot time, tick counts, the fault, the
+compute time of every tick). The tree's side writes commands into the state under a lock
+shared by both; a tick that finds the lock taken sends the torque of the tick before rather
+than wait (it is counted, ``busy``).
+
+The control process owns the libfranka connection. It answers three requests on a pipe:
+``session`` (start a torque session, answer once it runs), ``recover`` (libfranka's automatic
+error recovery) and ``quit``. A session ends when the tree's side sets ``STOP``, on a libfranka
+error, or when the watchdog finds a tick later than ``stall_after``; the reason is written to
+the status block and the session ends with ``motion_finished`` (the robot then holds itself).
+"""
+
+from __future__ import annotations
+
+import gc
+import time
+from typing import NamedTuple
+
+import numpy as np
+
+from skills.control.chain import new_terms
+from skills.control.wrench import new_observer
+from skills.robot import mujoco_loop as loop
+
+# status block
+TIME, TICKS, LATE, BUSY, STOP, RUNNING, STALL, FAULT_LEN, MAX_GAP = range(9)
+STATUS_SIZE = 16
+FAULT_BYTES = 512
+REALTIME_PRIORITY = 80  # libfranka's own default
+TICK_RING = 1 << 17  # compute times kept [us], about two minutes at 1 kHz
+
+
+class Settings(NamedTuple):
+    """What the control process needs besides the loop's Params."""
+
+    collision: tuple  # (contact torque, collision torque, contact force, collision force)
+    load: tuple  # (mass [kg], centre of mass in the flange frame [m], inertia (9,) [kg m^2])
+    late_after: float  # [s] a tick later than this after the last one is late
+    stall_after: float  # [s] a gap this long ends the session
+
+
+class Shared(NamedTuple):
+    """Views of the shared block (the same layout in both processes)."""
+
+    state: loop.State
+    status: np.ndarray  # (STATUS_SIZE,) float64
+    q: np.ndarray  # (7,)
+    dq: np.ndarray  # (7,)
+    fault: np.ndarray  # (FAULT_BYTES,) uint8, utf-8
+    tick_us: np.ndarray  # (TICK_RING,) compute time of each tick [us]
+
+
+def _template() -> Shared:
+    return Shared(
+        loop.new_state(new_terms(), new_observer()),
+        np.zeros(STATUS_SIZE),
+        np.zeros(7),
+        np.zeros(7),
+        np.zeros(FAULT_BYTES, np.uint8),
+        np.zeros(TICK_RING),
+    )
+
+
+def _arrays(tree) -> list[np.ndarray]:
+    if isinstance(tree, np.ndarray):
+        return [tree]
+    return [a for item in tree for a in _arrays(item)]
+
+
+def _rebuild(tree, views):
+    if isinstance(tree, np.ndarray):
+        return next(views)
+    return type(tree)(*(_rebuild(item, views) for item in tree))
+
+
+def block_size() -> int:
+    """Bytes of the shared block."""
+    return sum(-(-a.nbytes // 8) * 8 for a in _arrays(_template()))
+
+
+def attach(buffer, initialise: bool = False) -> Shared:
+    """Return the views of the shared block over ``buffer`` (a writable buffer of
+    :func:`block_size` bytes); ``initialise`` writes the zeroed state's values first."""
+    raw = np.frombuffer(buffer, np.uint8)
+    template = _template()
+    views, offset = [], 0
+    for a in _arrays(template):
+        view = raw[offset : offset + a.nbytes].view(a.dtype).reshape(a.shape)
+        if initialise:
+            view[...] = a
+        views.append(view)
+        offset += -(-a.nbytes // 8) * 8
+    return _rebuild(template, iter(views))
+
+
+def write_fault(shared: Shared, reason: str) -> None:
+    """Put the reason a session ended into the status block (the first one wins)."""
+    if shared.status[FAULT_LEN] > 0:
+        return
+    data = reason.encode("utf-8")[:FAULT_BYTES]
+    shared.fault[: len(data)] = np.frombuffer(data, np.uint8)
+    shared.status[FAULT_LEN] = len(data)
+
+
+def read_fault(shared: Shared) -> str:
+    n = int(shared.status[FAULT_LEN])
+    return bytes(shared.fault[:n]).decode("utf-8", "replace")
+
+
+def serve(host: str, params: loop.Params, settings: Settings, buffer, lock, conn) -> None:
+    """The control process: connect, configure, then answer requests until ``quit``."""
+    gc.disable()  # a collection inside a tick would make it late; the loop allocates little
+    realtime = _realtime_priority()
+    shared = attach(buffer)
+    try:
+        import pylibfranka as plf
+
+        robot = plf.Robot(host, plf.RealtimeConfig.kIgnore)
+        model = robot.load_model()
+        robot.set_collision_behavior(*[list(map(float, v)) for v in settings.collision])
+        mass, com, inertia = settings.load
+        robot.set_load(float(mass), list(map(float, com)), list(map(float, inertia)))
+    except ImportError:
+        conn.send(("error", "the Franka backend needs pylibfranka: pip install -e '.[franka]'"))
+        return
+    except Exception as exc:  # libfranka raises its own types, all of them end here
+        conn.send(("error", f"cannot connect to the Franka at {host}: {exc}"))
+        return
+    try:
+        command = _compiled_command(params, shared.state)
+    except Exception as exc:
+        conn.send(("error", f"cannot compile the control loop: {exc}"))
+        return
+    conn.send(("ready", realtime))
+    while True:
+        try:
+            request = conn.recv()
+        except (EOFError, OSError):
+            return  # the tree's process is gone
+        if request == "session":
+            _session(plf, robot, model, params, settings, shared, lock, conn, command)
+        elif request == "recover":
+            try:
+                robot.automatic_error_recovery()
+                conn.send(("ok", ""))
+            except Exception as exc:
+                conn.send(("error", f"error recovery failed: {exc}"))
+        elif request == "quit":
+            return
+
+
+def _realtime_priority() -> str:
+    """Run this process at a realtime priority if the system allows it, as libfranka does
+    with ``RealtimeConfig::kEnforce``; say which it got."""
+    import os
+
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(REALTIME_PRIORITY))
+        return f"SCHED_FIFO {REALTIME_PRIORITY}"
+    except (AttributeError, OSError):
+        return "normal (no permission for a realtime priority)"
+
+
+def _compiled_command(params, state):
+    """Return the compiled ``command`` for these argument types, called without numba's
+    dispatch (which costs several microseconds a call on a busy machine)."""
+    loop.command(params, state, 0.0)  # compile, or load from numba's cache
+    signature = loop.command.signatures[0]
+    return loop.command.overloads[signature].entry_point
+
+
+def _measure(rs, model, shared: Shared) -> None:
+    """Put one robot state into the loop state: pose, Jacobian, twist and wrench."""
+    s = shared.state
+    # libfranka's arrays are column-major: fill the transposed views in their own order
+    s.terms.T.T.flat = rs.O_T_EE
+    s.terms.J.T.flat = model.zero_jacobian(rs)
+    shared.q[:] = rs.q
+    shared.dq[:] = rs.dq
+    s.twist[:] = s.terms.J @ shared.dq
+    # K_F_ext_hat_K is the wrench the robot exerts on the environment (frankarobotics/libfranka
+    # issue 26); the loop wants the one acting on the robot, as the simulated estimate gives.
+    s.wrench[:] = rs.K_F_ext_hat_K
+    np.negative(s.wrench, out=s.wrench)
+
+
+def _session(plf, robot, model, params, settings, shared, lock, conn, command) -> None:
+    status, state = shared.status, shared.state
+    status[STOP] = 0.0
+    status[FAULT_LEN] = 0.0
+    status[TICKS] = status[LATE] = status[BUSY] = status[MAX_GAP] = 0.0
+    try:
+        ctrl = robot.start_torque_control()
+        rs, dt = ctrl.readOnce()
+        with lock:
+            _measure(rs, model, shared)
+            state.T_sp[:, :] = state.terms.T
+            state.ints[0] = loop.HOLD
+            state.v_sp[:] = 0.0
+            state.ff[:] = 0.0
+            state.tau[:] = 0.0
+            status[TIME] = 0.0
+    except Exception as exc:
+        conn.send(("error", f"cannot start a torque session: {exc}"))
+        return
+    status[RUNNING] = 1.0
+    conn.send(("started", ""))
+    tau = np.zeros(7)
+    ticks = 0
+    last = time.perf_counter()
+    try:
+        while True:
+            start = time.perf_counter()
+            gap = start - last
+            last = start
+            ticks += 1
+            if ticks > 1:
+                if gap > settings.late_after:
+                    status[LATE] += 1
+                    status[MAX_GAP] = max(status[MAX_GAP], gap)
+                if gap > settings.stall_after:
+                    raise _Stall(f"control loop stalled: {gap * 1000:.0f} ms between two ticks")
+            t = status[TIME] + dt.to_sec()
+            if lock.acquire(False):
+                try:
+                    _measure(rs, model, shared)
+                    tau = command(params, state, t)
+                finally:
+                    lock.release()
+            else:
+                status[BUSY] += 1
+            status[TIME] = t
+            stall = status[STALL]
+            if stall > 0:  # a test's injected stall
+                status[STALL] = 0.0
+                time.sleep(stall)
+            done = status[STOP] > 0
+            out = plf.Torques([0.0] * 7 if done else tau.tolist())
+            out.motion_finished = done
+            ctrl.writeOnce(out)
+            shared.tick_us[ticks % TICK_RING] = (time.perf_counter() - start) * 1e6
+            status[TICKS] = ticks
+            if done:
+                return  # never readOnce after the last command: it would wait forever
+            rs, dt = ctrl.readOnce()
+    except _Stall as exc:
+        write_fault(shared, str(exc))
+        _finish(plf, ctrl)
+    except Exception as exc:  # a libfranka error: the robot has stopped itself
+        write_fault(shared, f"{type(exc).__name__}: {exc}")
+    finally:
+        status[RUNNING] = 0.0
+
+
+class _Stall(Exception):
+    pass
+
+
+def _finish(plf, ctrl) -> None:
+    """End a session this side stopped: one last command that finishes the motion."""
+    try:
+        out = plf.Torques([0.0] * 7)
+        out.motion_finished = True
+        ctrl.writeOnce(out)
+    except Exception:  # the robot has already ended it; nothing more to send
+        pass
