@@ -148,3 +148,56 @@ def bench_vision(cell: Cell, frames: int = 20, seed: int = 0) -> dict:
         "position_error_mm_max": round(float(np.max(errors)), 2),
         "frames": frames,
     }
+
+
+def bench_franka(cell: Cell, host: str | None, seconds: float = 10.0) -> dict:
+    """Hold still on the Franka at ``host`` for ``seconds`` of wall time; return the loop's
+    rate, its compute time per tick (readOnce returned to writeOnce done), the share of late
+    ticks (more than 2 ms after the one before) and how far the tool point drifted.
+
+    Without ``host``, franky-sim is started on a free loopback address for the measurement.
+    """
+    import contextlib
+
+    from skills.robot.franky_sim import FrankySim
+
+    with contextlib.ExitStack() as stack:
+        server = None
+        if host is None:
+            server = stack.enter_context(FrankySim())
+            host = server.host
+        figures = _hold_on_franka(cell, host, seconds)
+        figures["server"] = f"franky-sim at {host}, {server.priority}" if server else host
+    return figures
+
+
+def _hold_on_franka(cell: Cell, host: str, seconds: float) -> dict:
+    import time
+
+    from skills.robot.franka import FrankaRobot
+
+    with FrankaRobot(cell, host) as robot:
+        robot.advance(0.2)  # settle on the first set-point
+        p0 = robot.state().pose_ee_in_base[:3, 3].copy()
+        since = robot.timing()["ticks"] + 1
+        wall = time.perf_counter()
+        while time.perf_counter() - wall < seconds and not robot.fault:
+            robot.advance(0.1)
+        wall = time.perf_counter() - wall
+        timing = robot.timing(since)
+        drift = float(np.linalg.norm(robot.state().pose_ee_in_base[:3, 3] - p0))
+        fault = robot.fault
+        priority = robot.priority
+    ticks = timing["window"]
+    return {
+        "loop_hz": round(ticks / wall, 1),
+        "client_us_median": round(timing["client_us_median"], 1),
+        "client_us_p99": round(timing["client_us_p99"], 1),
+        "late_ticks_ratio": round(timing["late"] / max(ticks, 1), 5),
+        "max_gap_ms": round(timing["max_gap_ms"], 2),
+        "busy_ticks": timing["busy"],
+        "hold_drift_mm": round(drift * 1000, 3),
+        "ticks": ticks,
+        "priority": priority,
+        "fault": fault,
+    }

@@ -1,132 +1,162 @@
-"""The Franka backend against franky-sim, started as its own process on a free loopback address."""
+"""The Franka backend against franky-sim, started as its own process on a free loopback address.
+
+franky-sim simulates an FR3 with nothing around it and no force sensing (its wrench estimate is
+always zero), so these tests cover motion, timing and faults; the force limit and the press on
+contact are covered on the MuJoCo backend, which runs the same compiled loop.
+"""
 
 from __future__ import annotations
 
-import os
-import re
-import shutil
-import signal
-import socket
-import subprocess
-import threading
 import time
 
 import numpy as np
+import py_trees
 import pytest
 
-from skills.robot.interface import MotionStatus
+from skills.robot.interface import MotionStatus, Robot
 
 pytest.importorskip("pylibfranka")
 pytestmark = pytest.mark.franky
 
-
-def _free_address() -> str:
-    """A loopback address whose port 1337 is free (franky-sim's ports are fixed)."""
-    for last in range(20, 250):
-        host = f"127.0.0.{last}"
-        with socket.socket() as probe:
-            probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-            try:
-                probe.bind((host, 1337))
-            except OSError:
-                continue
-            return host
-    raise RuntimeError("no free loopback address for franky-sim")
+HOLD_ATOL = 5e-4  # [m] drift over 1 s of holding
+MOVE_ATOL = 2e-3  # [m] a 2 cm move's end (franky-sim's joint friction leaves < 1 mm)
+BACKENDS_ATOL = 5e-3  # [m] the two backends' tool points after the same motion phases
 
 
 @pytest.fixture
 def franky():
-    """Start franky-sim, wait until it says it is ready, and always stop it by its PID."""
-    exe = shutil.which("franky-sim")
-    if exe is None:
-        pytest.skip("franky-sim is not installed (pip install -e '.[franka]')")
-    host = _free_address()
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    proc = subprocess.Popen(
-        [exe, "-s", "mujoco", "--hostname", host],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        env=env,
-        start_new_session=True,
-    )
-    try:
-        ready = threading.Event()
+    """franky-sim on a free loopback address, always stopped (by its PID) afterwards."""
+    from skills.robot.franky_sim import FrankySim
 
-        def drain():
-            for line in proc.stdout:
-                if re.search(r"Connect to the server using", line):
-                    ready.set()
-
-        threading.Thread(target=drain, daemon=True).start()
-        if not ready.wait(30.0):
-            raise RuntimeError("franky-sim did not start within 30 s")
-        yield host, proc
-    finally:
-        if proc.poll() is None:
-            os.kill(proc.pid, signal.SIGINT)
-            try:
-                proc.wait(5.0)
-            except subprocess.TimeoutExpired:
-                os.kill(proc.pid, signal.SIGKILL)
-                proc.wait(5.0)
+    with FrankySim() as server:
+        yield server
 
 
-def _wait(robot, limit: float = 10.0) -> None:
+def _wait(robot, limit: float = 15.0):
     t = robot.state().time
     while robot.motion().status is MotionStatus.RUNNING and robot.state().time - t < limit:
         robot.advance(0.02)
+    return robot.motion()
 
 
 def test_holds_moves_and_presses_on_travel(franky, ram_cell):
     from skills.robot.franka import FrankaRobot
 
-    host, _ = franky
-    with FrankaRobot(ram_cell, host) as robot:
+    with FrankaRobot(ram_cell, franky.host) as robot:
+        assert isinstance(robot, Robot)
         p0 = robot.state().pose_ee_in_base[:3, 3].copy()
         robot.advance(1.0)
-        assert np.linalg.norm(robot.state().pose_ee_in_base[:3, 3] - p0) < 0.0005  # holds
+        assert np.linalg.norm(robot.state().pose_ee_in_base[:3, 3] - p0) < HOLD_ATOL
         robot.move_relative(np.array([0.02, 0, 0, 0, 0, 0]))
-        _wait(robot)
-        assert robot.motion().reason == "reached"
+        assert _wait(robot).reason == "reached"
         robot.advance(0.5)
         moved = robot.state().pose_ee_in_base[:3, 3] - p0
-        assert moved[0] == pytest.approx(0.02, abs=0.002)  # joint friction leaves < 1 mm
+        assert moved[0] == pytest.approx(0.02, abs=MOVE_ATOL)
+        assert np.linalg.norm(moved[1:]) < MOVE_ATOL
         robot.press(10.0, 0.003, 3.0)  # free space: nothing to push on
-        _wait(robot)
-        assert robot.motion().reason == "travel"
-        assert robot.motion().travel >= 0.003
+        result = _wait(robot)
+        assert result.reason == "travel"
+        assert result.travel >= 0.003
         assert not robot.fault
+        timing = robot.timing()
+        assert timing["ticks"] > 1500 and timing["client_us_median"] > 0
 
 
-def test_a_stalled_loop_is_a_fault_with_its_reason(franky, ram_cell):
+def test_a_move_out_of_the_workspace_stops_and_holds(franky, ram_cell):
     from skills.robot.franka import FrankaRobot
 
-    host, _ = franky
-    with FrankaRobot(ram_cell, host, stall_after=0.05) as robot:
+    with FrankaRobot(ram_cell, franky.host) as robot:
+        goal = robot.state().pose_ee_in_base.copy()
+        high = ram_cell.safety.workspace.high[2]
+        goal[2, 3] = high + 0.05
+        robot.move_to(goal, speed=0.05)
+        result = _wait(robot)
+        assert result.status is MotionStatus.FAILED
+        assert result.reason.startswith("workspace limit: the tool point's z reached")
+        robot.advance(0.5)
+        assert robot.state().pose_ee_in_base[2, 3] == pytest.approx(high, abs=0.003)
+        assert not robot.fault  # a limit stops the motion, not the session
+
+
+def test_a_stalled_loop_is_a_fault_with_its_reason_and_recover_restarts(franky, ram_cell):
+    from skills.robot.franka import FrankaRobot
+
+    with FrankaRobot(ram_cell, franky.host, stall_after=0.05) as robot:
         robot.advance(0.2)
         robot.move_relative(np.array([0.0, 0.0, 0.01, 0, 0, 0]))
-        with robot._lock:  # the main thread holds the loop up for 0.2 s
-            time.sleep(0.2)
-        robot.advance(0.1)
-        assert "stalled" in robot.fault
+        robot.inject_stall(0.2)
+        robot.advance(0.5)
+        assert robot.fault.startswith("control loop stalled: ")
         assert robot.motion().status is MotionStatus.FAILED
         assert "stalled" in robot.motion().reason
+        robot.move_relative(np.array([0.01, 0, 0, 0, 0, 0]))  # later commands fail at once
+        assert robot.motion().status is MotionStatus.FAILED
+        robot.recover()
+        assert not robot.fault
+        p0 = robot.state().pose_ee_in_base[:3, 3].copy()
+        robot.move_relative(np.array([0.01, 0, 0, 0, 0, 0]))
+        assert _wait(robot).reason == "reached"
+        robot.advance(0.3)
+        assert robot.state().pose_ee_in_base[0, 3] - p0[0] == pytest.approx(0.01, abs=MOVE_ATOL)
 
 
 def test_the_server_killed_mid_motion_ends_in_a_failure(franky, ram_cell):
     from skills.robot.franka import FrankaRobot
 
-    host, proc = franky
-    with FrankaRobot(ram_cell, host) as robot:
+    with FrankaRobot(ram_cell, franky.host) as robot:
         robot.advance(0.2)
         robot.move_relative(np.array([0.03, 0, 0, 0, 0, 0]), speed=0.02)
         robot.advance(0.2)
-        os.kill(proc.pid, signal.SIGKILL)
+        franky.kill()
         start = time.perf_counter()
         robot.advance(5.0)  # returns once the loop has failed
         assert time.perf_counter() - start < 4.0
-        assert robot.fault
+        assert "Timeout" in robot.fault or "ended" in robot.fault
         assert robot.motion().status is MotionStatus.FAILED
-        robot.move_relative(np.array([0.01, 0, 0, 0, 0, 0]))  # later commands fail at once
+        assert robot.motion().reason == robot.fault
+        robot.move_relative(np.array([0.01, 0, 0, 0, 0, 0]))
         assert robot.motion().status is MotionStatus.FAILED
+
+
+def _motion_phases(robot, cell, teach):
+    from skills.runner import run_tree
+    from skills.trees import load_tree, motion_phases
+
+    py_trees.blackboard.Blackboard.clear()
+    root = motion_phases(load_tree("trees/insert.yaml"))
+    setup = {"cell": cell, "rng": np.random.default_rng(0), "teach": teach}
+    result = run_tree(root, robot, setup)
+    return result, robot.state().pose_ee_in_base.copy()
+
+
+def test_the_insertion_trees_motion_phases_run_the_same_on_both_backends(
+    franky, ram_cell, ram_model
+):
+    from skills.robot.franka import FrankaRobot
+    from skills.robot.mujoco import MujocoRobot
+    from skills.teach import load_teach
+
+    teach = load_teach(ram_cell)
+    with MujocoRobot(ram_cell, np.random.default_rng(0), model=ram_model) as sim:
+        in_sim, T_sim = _motion_phases(sim, ram_cell, teach)
+    with FrankaRobot(ram_cell, franky.host) as arm:
+        on_arm, T_arm = _motion_phases(arm, ram_cell, teach)
+        assert not arm.fault
+    assert in_sim.status == "SUCCESS", in_sim.message
+    assert on_arm.status == "SUCCESS", on_arm.message
+    # the detailed view (the taught transform from the global view), then backed off 8 mm
+    expected = teach.T_detailed[:3, 3] - 0.008 * teach.T_detailed[:3, 2]
+    for T in (T_sim, T_arm):
+        assert np.linalg.norm(T[:3, 3] - expected) < BACKENDS_ATOL
+    assert np.linalg.norm(T_sim[:3, 3] - T_arm[:3, 3]) < BACKENDS_ATOL
+
+
+def test_no_robot_at_the_address_is_one_clear_error(ram_cell):
+    from skills.errors import RobotError
+    from skills.robot.franka import FrankaRobot
+    from skills.robot.franky_sim import free_address
+
+    start = time.perf_counter()
+    with pytest.raises(RobotError, match=r"cannot connect to the Franka at 127\.0\.0\.\d+"):
+        FrankaRobot(ram_cell, free_address())
+    assert time.perf_counter() - start < 30.0

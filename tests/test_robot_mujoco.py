@@ -238,3 +238,41 @@ def test_the_lead_in_never_narrows_the_gap_and_leaves_flat_wall_tops(request, ce
             tops.append(corners[:, 2].max())
         assert corners[:, 2].max() <= c + 1e-12, name
     assert tops == pytest.approx([c, c])
+
+
+def _with_safety(cell, **changes):
+    import dataclasses
+
+    return dataclasses.replace(cell, safety=dataclasses.replace(cell.safety, **changes))
+
+
+def test_a_press_past_the_force_limit_stops_and_holds_with_the_reason(ram_cell, ram_model, rng):
+    cell = _with_safety(ram_cell, max_force=15.0)
+    with MujocoRobot(cell, rng, model=ram_model) as robot:
+        robot.reset_to_pose(robot.slot_pose() @ cell.ee_in_slot(0.002, dy=0.02))  # over the board
+        robot.advance(0.2)
+        robot.press(25.0, 0.02, 3.0)
+        result = run(robot)
+        assert result.status is MotionStatus.FAILED
+        assert result.reason.startswith("force limit: the estimated contact force reached 1")
+        assert "safety.max_force of 15 N" in result.reason
+        held = robot.state().pose_ee_in_base[:3, 3].copy()
+        robot.advance(0.5)
+        assert np.linalg.norm(robot.state().pose_ee_in_base[:3, 3] - held) < HOLD_ATOL
+        assert np.linalg.norm(robot.wrench_ee()[:3]) < 15.0  # the push has stopped
+        assert robot._loop.K[0] == cell.controller.translational_stiffness  # stiffness kept
+
+
+def test_a_move_out_of_the_workspace_stops_at_its_edge(ram_cell, ram_model, rng):
+    with MujocoRobot(ram_cell, rng, model=ram_model) as robot:
+        T = robot.state().pose_ee_in_base.copy()
+        high = ram_cell.safety.workspace.high[2]
+        goal = T.copy()
+        goal[2, 3] = high + 0.05
+        robot.move_to(goal, speed=0.05)
+        result = run(robot)
+        assert result.status is MotionStatus.FAILED
+        assert result.reason.startswith("workspace limit: the tool point's z reached")
+        assert "safety.workspace.high" in result.reason
+        robot.advance(0.5)
+        assert robot.state().pose_ee_in_base[2, 3] == pytest.approx(high, abs=0.002)

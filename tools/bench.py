@@ -1,5 +1,7 @@
 """Benchmarks (not tests). ``robot``: the simulated arm's 1 kHz loop and camera. ``vision``:
-the time of a PBVS locate (ORB, matching, RANSAC) on rendered frames."""
+the time of a PBVS locate (ORB, matching, RANSAC) on rendered frames. ``franka``: the Franka
+backend's torque loop against a robot or franky-sim at ``--host`` (rate, compute per tick,
+late ticks, hold drift)."""
 
 from __future__ import annotations
 
@@ -17,18 +19,28 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument(
         "what",
-        choices=["robot", "vision"],
-        help="robot: loop speed, tick time, RGB-D frame time; vision: locate time per frame",
+        choices=["robot", "vision", "franka"],
+        help="robot: loop speed, tick time, RGB-D frame time; vision: locate time per frame; "
+        "franka: the real backend's loop timing at --host",
+    )
+    parser.add_argument(
+        "--host",
+        help="franka: the robot's (or franky-sim's) address; default: start franky-sim here",
     )
     parser.add_argument("--cell", type=Path, default=Path("cells/ram.yaml"), help="cell YAML file")
     parser.add_argument(
-        "--seconds", type=positive_float, default=5.0, help="simulated seconds per measurement"
+        "--seconds",
+        type=positive_float,
+        default=None,
+        help="seconds per measurement (robot: simulated, default 5; franka: wall, default 10)",
     )
     parser.add_argument(
         "--json", action="store_true", help="print one JSON object as the last line"
     )
     args = parser.parse_args(argv)
-    from skills.bench import bench_robot, bench_vision
+    if args.host and args.what != "franka":
+        parser.error("only franka takes --host")
+    from skills.bench import bench_franka, bench_robot, bench_vision
     from skills.cli import load_cell_or_report, note_first_compile
 
     cell = load_cell_or_report(args.cell)
@@ -37,8 +49,16 @@ def main(argv=None) -> int:
     note_first_compile()
     if args.what == "vision":
         figures = bench_vision(cell)
+    elif args.what == "franka":
+        from skills.errors import RobotError
+
+        try:
+            figures = bench_franka(cell, args.host, seconds=args.seconds or 10.0)
+        except RobotError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
     else:
-        figures = bench_robot(cell, seconds=args.seconds)
+        figures = bench_robot(cell, seconds=args.seconds or 5.0)
     for key, value in figures.items():
         print(f"{key:32s} {value}")
     if args.json:

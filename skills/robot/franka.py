@@ -101,11 +101,11 @@ class FrankaRobot(ImpedanceCommands):
         self.camera = camera
         self.host = host
         self.stall_after = stall_after
+        self.late_after = late_after
         f = cell.franka
         settings = fl.Settings(
             (f.contact_torque, f.collision_torque, f.contact_force, f.collision_force),
             part_load(cell),
-            late_after,
             stall_after,
         )
         ctx = multiprocessing.get_context("spawn")  # no fork of a process with threads
@@ -208,17 +208,22 @@ class FrankaRobot(ImpedanceCommands):
         """Hold the control loop up for ``seconds`` once (tests of the watchdog)."""
         self._status[fl.STALL] = seconds
 
-    def timing(self) -> dict:
-        """Ticks of this session, late and busy ticks, and the loop's compute time [us]."""
+    def timing(self, since: int = 1) -> dict:
+        """The loop's timing over this session's ticks from ``since`` on (at most the last
+        ~two minutes): ticks, late ticks (more than ``late_after`` after the one before), the
+        longest gap, busy ticks, and the compute time per tick [us] (its state in, its
+        command out)."""
         ticks = int(self._status[fl.TICKS])
-        n = min(ticks, fl.TICK_RING - 1)
-        us = self._shared.tick_us[1 : n + 1] if ticks < fl.TICK_RING else self._shared.tick_us
-        us = us[us > 0] if us.size else np.zeros(1)
+        first = max(since, 1, ticks - fl.TICK_RING + 2)
+        index = np.arange(first, ticks + 1) % fl.TICK_RING
+        us = self._shared.tick_us[index]
+        gaps = np.diff(self._shared.tick_at[index]) if index.size > 1 else np.zeros(1)
         return {
             "ticks": ticks,
-            "late": int(self._status[fl.LATE]),
+            "window": int(index.size),
+            "late": int(np.count_nonzero(gaps > self.late_after)),
+            "max_gap_ms": float(gaps.max() * 1000) if gaps.size else 0.0,
             "busy": int(self._status[fl.BUSY]),
-            "max_gap_ms": float(self._status[fl.MAX_GAP] * 1000),
             "client_us_median": float(np.median(us)) if us.size else 0.0,
             "client_us_p99": float(np.percentile(us, 99)) if us.size else 0.0,
         }

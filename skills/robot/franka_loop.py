@@ -29,7 +29,7 @@ from skills.control.wrench import new_observer
 from skills.robot import mujoco_loop as loop
 
 # status block
-TIME, TICKS, LATE, BUSY, STOP, RUNNING, STALL, FAULT_LEN, MAX_GAP = range(9)
+TIME, TICKS, BUSY, STOP, RUNNING, STALL, FAULT_LEN = range(7)
 STATUS_SIZE = 16
 FAULT_BYTES = 512
 REALTIME_PRIORITY = 80  # libfranka's own default
@@ -41,7 +41,6 @@ class Settings(NamedTuple):
 
     collision: tuple  # (contact torque, collision torque, contact force, collision force)
     load: tuple  # (mass [kg], centre of mass in the flange frame [m], inertia (9,) [kg m^2])
-    late_after: float  # [s] a tick later than this after the last one is late
     stall_after: float  # [s] a gap this long ends the session
 
 
@@ -53,7 +52,8 @@ class Shared(NamedTuple):
     q: np.ndarray  # (7,)
     dq: np.ndarray  # (7,)
     fault: np.ndarray  # (FAULT_BYTES,) uint8, utf-8
-    tick_us: np.ndarray  # (TICK_RING,) compute time of each tick [us]
+    tick_us: np.ndarray  # (TICK_RING,) compute time of each tick [us], at tick % TICK_RING
+    tick_at: np.ndarray  # (TICK_RING,) when each tick's state arrived (perf_counter) [s]
 
 
 def _template() -> Shared:
@@ -63,6 +63,7 @@ def _template() -> Shared:
         np.zeros(7),
         np.zeros(7),
         np.zeros(FAULT_BYTES, np.uint8),
+        np.zeros(TICK_RING),
         np.zeros(TICK_RING),
     )
 
@@ -156,15 +157,34 @@ def serve(host: str, params: loop.Params, settings: Settings, buffer, lock, conn
 
 
 def _realtime_priority() -> str:
-    """Run this process at a realtime priority if the system allows it, as libfranka does
-    with ``RealtimeConfig::kEnforce``; say which it got."""
-    import os
+    """Run this process at a realtime priority and keep the CPUs out of deep idle states, if
+    the system allows it (as libfranka does with ``RealtimeConfig::kEnforce``, and as a
+    realtime setup does); say what it got.
 
+    A CPU that idles between ticks wakes up slowly and with cold caches: on the machine these
+    figures were measured on, every tick took twice as long without the idle limit.
+    """
+    import os
+    import struct
+
+    got = []
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(REALTIME_PRIORITY))
-        return f"SCHED_FIFO {REALTIME_PRIORITY}"
+        got.append(f"SCHED_FIFO {REALTIME_PRIORITY}")
     except (AttributeError, OSError):
-        return "normal (no permission for a realtime priority)"
+        got.append("normal priority (no permission for a realtime one)")
+    try:
+        # PM QoS: the request holds while the file stays open, i.e. for this process's life
+        global _LATENCY_REQUEST
+        _LATENCY_REQUEST = open("/dev/cpu_dma_latency", "wb", buffering=0)  # noqa: SIM115
+        _LATENCY_REQUEST.write(struct.pack("i", 0))
+        got.append("CPU idle latency 0 us")
+    except OSError:
+        got.append("CPU idle states as the system sets them (no permission for /dev/cpu_dma_latency)")
+    return ", ".join(got)
+
+
+_LATENCY_REQUEST = None
 
 
 def _compiled_command(params, state):
@@ -175,31 +195,40 @@ def _compiled_command(params, state):
     return loop.command.overloads[signature].entry_point
 
 
-def _measure(rs, model, shared: Shared) -> None:
-    """Put one robot state into the loop state: pose, Jacobian, twist and wrench."""
+def _measure(rs, shared: Shared) -> None:
+    """Put what this tick's command needs into the loop state: pose, twist and wrench.
+
+    The twist uses the Jacobian of the tick before (:func:`_model_terms`, 1 ms old), so the
+    robot's model is evaluated after the command has gone out, not while the robot waits.
+    """
     s = shared.state
     # libfranka's arrays are column-major: fill the transposed views in their own order
     s.terms.T.T.flat = rs.O_T_EE
-    s.terms.J.T.flat = model.zero_jacobian(rs)
-    shared.q[:] = rs.q
     shared.dq[:] = rs.dq
-    s.twist[:] = s.terms.J @ shared.dq
+    np.dot(s.terms.J, shared.dq, out=s.twist)
     # K_F_ext_hat_K is the wrench the robot exerts on the environment (frankarobotics/libfranka
     # issue 26); the loop wants the one acting on the robot, as the simulated estimate gives.
     s.wrench[:] = rs.K_F_ext_hat_K
     np.negative(s.wrench, out=s.wrench)
 
 
+def _model_terms(rs, model, shared: Shared) -> None:
+    """The robot model's Jacobian at this state (for the next tick) and the joint angles."""
+    shared.state.terms.J.T.flat = model.zero_jacobian(rs)
+    shared.q[:] = rs.q
+
+
 def _session(plf, robot, model, params, settings, shared, lock, conn, command) -> None:
     status, state = shared.status, shared.state
     status[STOP] = 0.0
     status[FAULT_LEN] = 0.0
-    status[TICKS] = status[LATE] = status[BUSY] = status[MAX_GAP] = 0.0
+    status[TICKS] = status[BUSY] = 0.0
     try:
         ctrl = robot.start_torque_control()
         rs, dt = ctrl.readOnce()
         with lock:
-            _measure(rs, model, shared)
+            _model_terms(rs, model, shared)
+            _measure(rs, shared)
             state.T_sp[:, :] = state.terms.T
             state.ints[0] = loop.HOLD
             state.v_sp[:] = 0.0
@@ -212,6 +241,7 @@ def _session(plf, robot, model, params, settings, shared, lock, conn, command) -
     status[RUNNING] = 1.0
     conn.send(("started", ""))
     tau = np.zeros(7)
+    zeros = [0.0] * 7
     ticks = 0
     last = time.perf_counter()
     try:
@@ -220,31 +250,33 @@ def _session(plf, robot, model, params, settings, shared, lock, conn, command) -
             gap = start - last
             last = start
             ticks += 1
-            if ticks > 1:
-                if gap > settings.late_after:
-                    status[LATE] += 1
-                    status[MAX_GAP] = max(status[MAX_GAP], gap)
-                if gap > settings.stall_after:
-                    raise _Stall(f"control loop stalled: {gap * 1000:.0f} ms between two ticks")
+            if ticks > 1 and gap > settings.stall_after:
+                raise _Stall(f"control loop stalled: {gap * 1000:.0f} ms between two ticks")
             t = status[TIME] + dt.to_sec()
-            if lock.acquire(False):
-                try:
-                    _measure(rs, model, shared)
+            locked = lock.acquire(False)
+            try:
+                if locked:
+                    _measure(rs, shared)
                     tau = command(params, state, t)
-                finally:
+                stall = status[STALL]
+                if stall > 0:  # a test's injected stall
+                    status[STALL] = 0.0
+                    time.sleep(stall)
+                done = status[STOP] > 0
+                out = plf.Torques(zeros if done else tau.tolist())
+                out.motion_finished = done
+                ctrl.writeOnce(out)
+                # the command is out: the rest of the tick's work is done while the robot moves
+                shared.tick_us[ticks % TICK_RING] = (time.perf_counter() - start) * 1e6
+                shared.tick_at[ticks % TICK_RING] = start
+                if locked:
+                    _model_terms(rs, model, shared)
+                else:
+                    status[BUSY] += 1
+            finally:
+                if locked:
                     lock.release()
-            else:
-                status[BUSY] += 1
             status[TIME] = t
-            stall = status[STALL]
-            if stall > 0:  # a test's injected stall
-                status[STALL] = 0.0
-                time.sleep(stall)
-            done = status[STOP] > 0
-            out = plf.Torques([0.0] * 7 if done else tau.tolist())
-            out.motion_finished = done
-            ctrl.writeOnce(out)
-            shared.tick_us[ticks % TICK_RING] = (time.perf_counter() - start) * 1e6
             status[TICKS] = ticks
             if done:
                 return  # never readOnce after the last command: it would wait forever
