@@ -160,16 +160,16 @@ class Franka:
     contact. The load in the hand is the part (its mass and centre), set by the backend."""
 
     contact_torque: tuple[float, float, float, float, float, float, float] = spec(
-        "joint torque at which contact is flagged, joints 1-7", "Nm"
+        "joint torque at which contact is flagged, joints 1-7", "Nm", gt=0
     )
     collision_torque: tuple[float, float, float, float, float, float, float] = spec(
-        "joint torque at which the robot stops, joints 1-7", "Nm"
+        "joint torque at which the robot stops, joints 1-7", "Nm", gt=0
     )
     contact_force: tuple[float, float, float, float, float, float] = spec(
-        "Cartesian force and moment at which contact is flagged", "N, Nm"
+        "Cartesian force and moment at which contact is flagged", "N, Nm", gt=0
     )
     collision_force: tuple[float, float, float, float, float, float] = spec(
-        "Cartesian force and moment at which the robot stops", "N, Nm"
+        "Cartesian force and moment at which the robot stops", "N, Nm", gt=0
     )
 
 
@@ -455,20 +455,20 @@ def _check_safety(cell: Cell, src) -> None:
         ("board.slot_pose", cell.seated_in_board()),
     ):
         p = (board @ pose)[:3, 3]
-        if np.any(p < box.low) or np.any(p > box.high):
-            raise src.error(
-                "safety.workspace",
-                f"must hold the tool point at {name} (base frame "
-                f"{[round(float(v), 3) for v in p]} m), got low {list(box.low)}, high "
-                f"{list(box.high)}",
-            )
+        for side, outside in (("low", p < box.low), ("high", p > box.high)):
+            if np.any(outside):
+                raise src.error(
+                    f"safety.workspace.{side}",
+                    f"must leave the tool point at {name} inside the workspace (it is at "
+                    f"{[round(float(v), 3) for v in p]} m, base frame), got "
+                    f"{list(getattr(box, side))}",
+                )
     franka = cell.franka
     for low, high in (("contact_torque", "collision_torque"), ("contact_force", "collision_force")):
         lows, highs = getattr(franka, low), getattr(franka, high)
-        if min(lows) <= 0 or any(h < lo for lo, h in zip(lows, highs, strict=True)):
+        if any(h < lo for lo, h in zip(lows, highs, strict=True)):
             raise src.error(
-                f"franka.{high}",
-                f"must be >= franka.{low} ({list(lows)}), both > 0, got {list(highs)}",
+                f"franka.{high}", f"must be >= franka.{low} ({list(lows)}), got {list(highs)}"
             )
 
 

@@ -374,6 +374,18 @@ VALUE_ERRORS = [
         ["board.randomisation.xy appears twice"],
         id="duplicate-key-flow-mapping",
     ),
+    pytest.param(
+        "franka.contact_torque",
+        "[0, 20, 18, 18, 16, 14, 12]",
+        ["franka.contact_torque[0] must be > 0 Nm, got 0"],
+        id="reflex-threshold-zero",
+    ),
+    pytest.param(
+        "safety.max_force", "200", ["safety.max_force must be <= 150 N, got 200"], id="force-limit-huge"
+    ),
+    pytest.param(
+        "safety.workspace.low", "[0.2, 0.1]", ["safety.workspace.low must have 3 items, got 2"]
+    ),
     # missing asset
     pytest.param(
         "board.texture",
@@ -579,6 +591,36 @@ RELATION_ERRORS = [
         lambda c: [-c.board.size[0], *c.board.size[1:]],
         ["board.size must be > 0 m each, got {v}"],
         id="board-size-negative",
+    ),
+    pytest.param(
+        "safety.workspace.high",
+        lambda c: [c.safety.workspace.high[0], c.safety.workspace.low[1], 0.6],
+        ["safety.workspace.high must be above safety.workspace.low on every axis", "axis y"],
+        id="workspace-empty",
+    ),
+    pytest.param(
+        "safety.workspace.low",
+        lambda c: [*c.safety.workspace.low[:2], 0.1],
+        ["safety.workspace.low must leave the tool point at taught.detailed_view inside", "0.1]"],
+        id="workspace-above-the-slot",
+    ),
+    pytest.param(
+        "safety.workspace.high",
+        lambda c: [*c.safety.workspace.high[:2], 0.3],
+        ["safety.workspace.high must leave the tool point at taught.global_view inside"],
+        id="workspace-below-the-global-view",
+    ),
+    pytest.param(
+        "franka.collision_force",
+        lambda c: [10.0, *c.franka.collision_force[1:]],
+        ["franka.collision_force must be >= franka.contact_force", "got [10.0"],
+        id="reflex-below-contact",
+    ),
+    pytest.param(
+        "franka.collision_torque",
+        lambda c: [*c.franka.collision_torque[:6], 1.0],
+        ["franka.collision_torque must be >= franka.contact_torque", "got [40.0"],
+        id="torque-reflex-below-contact",
     ),
     pytest.param(
         "part.tcp_to_edge",

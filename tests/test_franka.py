@@ -62,20 +62,28 @@ def test_holds_moves_and_presses_on_travel(franky, ram_cell):
         assert timing["ticks"] > 1500 and timing["client_us_median"] > 0
 
 
-def test_a_move_out_of_the_workspace_stops_and_holds(franky, ram_cell):
+def test_a_press_out_of_the_workspace_stops_and_holds(franky, ram_cell):
+    import dataclasses
+
     from skills.robot.franka import FrankaRobot
 
-    with FrankaRobot(ram_cell, franky.host) as robot:
-        goal = robot.state().pose_ee_in_base.copy()
-        high = ram_cell.safety.workspace.high[2]
-        goal[2, 3] = high + 0.05
-        robot.move_to(goal, speed=0.05)
+    # franky-sim's arm starts with the tool point 0.52 m up, pointing down
+    box = dataclasses.replace(ram_cell.safety.workspace, low=(0.25, -0.35, 0.515))
+    cell = dataclasses.replace(ram_cell, safety=dataclasses.replace(ram_cell.safety, workspace=box))
+    with FrankaRobot(cell, franky.host) as robot:
+        robot.advance(0.2)
+        assert robot.state().pose_ee_in_base[2, 3] > 0.515
+        robot.press(10.0, 0.02, 5.0)
         result = _wait(robot)
         assert result.status is MotionStatus.FAILED
         assert result.reason.startswith("workspace limit: the tool point's z reached")
         robot.advance(0.5)
-        assert robot.state().pose_ee_in_base[2, 3] == pytest.approx(high, abs=0.003)
+        assert robot.state().pose_ee_in_base[2, 3] == pytest.approx(0.515, abs=1e-3)
         assert not robot.fault  # a limit stops the motion, not the session
+        goal = robot.state().pose_ee_in_base.copy()
+        goal[2, 3] = 0.5
+        robot.move_to(goal)  # and a goal outside it is refused
+        assert robot.motion().reason.startswith("goal outside the workspace")
 
 
 def test_a_stalled_loop_is_a_fault_with_its_reason_and_recover_restarts(franky, ram_cell):

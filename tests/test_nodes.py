@@ -389,17 +389,36 @@ def test_dynamic_alpha_falls_back_to_the_cells_schedule(ram_cell, ram_robot):
     assert at == pytest.approx([0.4, 0.2, 0.0])
 
 
-def test_move_to_pose_fails_when_the_pose_is_out_of_reach(ram_cell, ram_robot):
-    far = dataclasses.replace(
-        ram_cell,
-        taught=dataclasses.replace(
-            ram_cell.taught,
-            global_view=dataclasses.replace(ram_cell.taught.global_view, xyz=(0.0, 0.173, 1.4)),
-        ),
+def _global_view_at(cell, xyz, workspace_high=None):
+    safety = cell.safety
+    if workspace_high is not None:  # and no force limit: a stretched arm strains
+        box = dataclasses.replace(safety.workspace, high=workspace_high)
+        safety = dataclasses.replace(safety, workspace=box, max_force=1e9)
+    view = dataclasses.replace(cell.taught.global_view, xyz=xyz)
+    return dataclasses.replace(
+        cell, taught=dataclasses.replace(cell.taught, global_view=view), safety=safety
     )
+
+
+def test_move_to_pose_fails_when_the_pose_is_out_of_reach(ram_cell, ram_model):
+    from skills.robot.mujoco import MujocoRobot
+
+    far = _global_view_at(ram_cell, (0.0, 0.173, 1.4), workspace_high=(0.8, 0.4, 2.0))
     node = make(MoveToPose, pose="global_view")
-    assert run(node, ram_robot, cell=far) is Status.FAILURE
+    with MujocoRobot(far, np.random.default_rng(0), model=ram_model) as robot:
+        assert run(node, robot, cell=far) is Status.FAILURE
     assert "short of global_view" in node.feedback_message
+
+
+def test_move_to_pose_refuses_a_pose_outside_the_workspace(ram_cell, ram_robot):
+    start = ram_robot.state().pose_ee_in_base[:3, 3].copy()
+    node = make(MoveToPose, pose="global_view")
+    assert run(node, ram_robot, cell=_global_view_at(ram_cell, (0.0, 0.173, 0.7))) is Status.FAILURE
+    assert "goal outside the workspace" in node.feedback_message
+    assert "safety.workspace is low [0.25, -0.35, 0.055], high [0.8, 0.4, 0.65]" in (
+        node.feedback_message
+    )
+    assert np.linalg.norm(ram_robot.state().pose_ee_in_base[:3, 3] - start) < 1e-3  # not moved
 
 
 @pytest.mark.parametrize(

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -241,8 +243,6 @@ def test_the_lead_in_never_narrows_the_gap_and_leaves_flat_wall_tops(request, ce
 
 
 def _with_safety(cell, **changes):
-    import dataclasses
-
     return dataclasses.replace(cell, safety=dataclasses.replace(cell.safety, **changes))
 
 
@@ -263,16 +263,30 @@ def test_a_press_past_the_force_limit_stops_and_holds_with_the_reason(ram_cell, 
         assert robot._loop.K[0] == cell.controller.translational_stiffness  # stiffness kept
 
 
-def test_a_move_out_of_the_workspace_stops_at_its_edge(ram_cell, ram_model, rng):
-    with MujocoRobot(ram_cell, rng, model=ram_model) as robot:
-        T = robot.state().pose_ee_in_base.copy()
-        high = ram_cell.safety.workspace.high[2]
-        goal = T.copy()
-        goal[2, 3] = high + 0.05
-        robot.move_to(goal, speed=0.05)
+def test_a_press_out_of_the_workspace_stops_at_its_edge(ram_cell, ram_model, rng):
+    from skills.control.model import ArmModel
+
+    z = ArmModel().pose(np.array(ram_cell.home_q))[2, 3]  # where the arm starts
+    low = z - 0.003  # the EE's z points down: a press goes down, through this
+    box = dataclasses.replace(ram_cell.safety.workspace, low=(0.25, -0.35, low))
+    with MujocoRobot(_with_safety(ram_cell, workspace=box), rng, model=ram_model) as robot:
+        robot.advance(0.2)
+        robot.press(10.0, 0.01, 3.0)
         result = run(robot)
         assert result.status is MotionStatus.FAILED
         assert result.reason.startswith("workspace limit: the tool point's z reached")
-        assert "safety.workspace.high" in result.reason
+        assert "past safety.workspace.low" in result.reason
         robot.advance(0.5)
-        assert robot.state().pose_ee_in_base[2, 3] == pytest.approx(high, abs=0.002)
+        assert robot.state().pose_ee_in_base[2, 3] == pytest.approx(low, abs=5e-4)
+
+
+def test_a_move_to_a_goal_outside_the_workspace_is_refused(ram_robot, ram_cell):
+    start = ram_robot.state().pose_ee_in_base.copy()
+    goal = start.copy()
+    goal[2, 3] = ram_cell.safety.workspace.high[2] + 0.01
+    ram_robot.move_to(goal)
+    result = ram_robot.motion()
+    assert result.status is MotionStatus.FAILED
+    assert result.reason.startswith("goal outside the workspace")
+    ram_robot.advance(0.3)
+    assert np.linalg.norm(ram_robot.state().pose_ee_in_base[:3, 3] - start[:3, 3]) < HOLD_ATOL

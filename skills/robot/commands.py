@@ -82,6 +82,18 @@ class ImpedanceCommands:
             speed: translational speed limit [m/s], at most the cell's; rotation speed,
                 acceleration and jerk limits are scaled alike, so a slow move is also gentle.
         """
+        box = self.cell.safety.workspace
+        p = np.asarray(pose_ee_in_base, float)[:3, 3]
+        if np.any(p < box.low) or np.any(p > box.high):
+            self._start("move")
+            self._result = MotionResult(
+                "move",
+                MotionStatus.FAILED,
+                f"goal outside the workspace: the tool point would be at "
+                f"{[round(float(v), 4) for v in p]} m, the cell's safety.workspace is "
+                f"low {list(box.low)}, high {list(box.high)}; not moved",
+            )
+            return
         ctrl = self.cell.controller
         lin, ang = ctrl.max_velocity
         scale = 1.0 if speed is None else min(1.0, speed / lin)
