@@ -39,6 +39,23 @@ class HardwareResult:
     run_dir: str
 
 
+CAMERAS = ("none", "realsense", "scene")
+
+
+def open_camera(cell: Cell, camera: str):
+    """Return the named camera: ``realsense`` (on the wrist), ``scene`` (the simulated cell
+    rendered from the arm's pose, for franky-sim) or ``none`` (None)."""
+    if camera == "realsense":
+        from skills.robot.realsense import RealSenseCamera
+
+        return RealSenseCamera(cell)
+    if camera == "scene":
+        from skills.sim.scene_camera import SceneCamera
+
+        return SceneCamera(cell)
+    return None
+
+
 def run_on_franka(
     cell: Cell,
     tree_path: Path,
@@ -52,8 +69,9 @@ def run_on_franka(
     """Run the tree once on the Franka at ``host``; write the run folder.
 
     Args:
-        camera: ``realsense`` for a RealSense on the wrist, ``none`` for no camera (then only
-            trees without vision nodes, or ``motion_only``, can run).
+        camera: ``realsense`` for a RealSense on the wrist, ``scene`` for the simulated cell
+            rendered from the arm's pose (franky-sim), ``none`` for no camera (then only trees
+            without vision nodes, or ``motion_only``, can run).
         motion_only: run only the tree's motion nodes.
 
     Raises:
@@ -70,11 +88,7 @@ def run_on_franka(
         root = motion_phases(root)
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     run_dir = Path(runs_root) / f"{cell.name}-franka-{stamp}"
-    eye = None
-    if camera == "realsense":
-        from skills.robot.realsense import RealSenseCamera
-
-        eye = RealSenseCamera(cell)
+    eye = open_camera(cell, camera)
     log = JsonLog(run_dir / "log.jsonl")
     try:
         with FrankaRobot(cell, host, camera=eye) as robot:

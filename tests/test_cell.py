@@ -381,7 +381,10 @@ VALUE_ERRORS = [
         id="reflex-threshold-zero",
     ),
     pytest.param(
-        "safety.max_force", "200", ["safety.max_force must be <= 150 N, got 200"], id="force-limit-huge"
+        "safety.max_force",
+        "200",
+        ["safety.max_force must be <= 150 N, got 200"],
+        id="force-limit-huge",
     ),
     pytest.param(
         "safety.workspace.low", "[0.2, 0.1]", ["safety.workspace.low must have 3 items, got 2"]

@@ -168,3 +168,29 @@ def test_no_robot_at_the_address_is_one_clear_error(ram_cell):
     with pytest.raises(RobotError, match=r"cannot connect to the Franka at 127\.0\.0\.\d+"):
         FrankaRobot(ram_cell, free_address())
     assert time.perf_counter() - start < 30.0
+
+
+def test_teach_and_pbvs_run_through_the_franka_backend_and_its_camera(franky, ram_cell, tmp_path):
+    from skills.robot.franka import FrankaRobot
+    from skills.runner import run_tree
+    from skills.sim.scene_camera import SceneCamera
+    from skills.teach import load_teach
+    from skills.teach_run import teach_on_franka
+    from skills.trees import load_tree
+
+    teach_on_franka(ram_cell, franky.host, "scene", tmp_path / "teach", force=False)
+    teach = load_teach(ram_cell, tmp_path / "teach")
+    assert teach.robot == f"franka {franky.host}, camera scene"
+    py_trees.blackboard.Blackboard.clear()
+    tree = load_tree("trees/insert.yaml")
+    root = py_trees.composites.Sequence("vision phases", memory=True)
+    for child in list(tree.children[:3]):  # global view, rough locate, detailed view
+        tree.remove_child(child)
+        root.add_child(child)
+    with FrankaRobot(ram_cell, franky.host, camera=SceneCamera(ram_cell)) as robot:
+        setup = {"cell": ram_cell, "teach": teach, "rng": np.random.default_rng(0)}
+        result = run_tree(root, robot, setup)
+        final = robot.state().pose_ee_in_base[:3, 3]
+    assert result.status == "SUCCESS", result.message
+    assert root.children[1].feedback_message.startswith("at the taught view")
+    assert np.linalg.norm(final - teach.T_detailed[:3, 3]) < BACKENDS_ATOL

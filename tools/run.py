@@ -42,9 +42,11 @@ def _args(argv):
     parser.add_argument("--host", help="the Franka's FCI address (with --robot franka)")
     parser.add_argument(
         "--camera",
-        choices=["none", "realsense"],
+        choices=["none", "realsense", "scene"],
         default="none",
-        help="franka: the wrist camera (default none: only --motion-only or trees without vision)",
+        help="franka: the wrist camera: realsense, or scene (the simulated cell rendered from "
+        "the arm's pose, for franky-sim); default none: only --motion-only or trees without "
+        "vision",
     )
     parser.add_argument(
         "--motion-only",

@@ -1,5 +1,8 @@
 """Teach a part: capture the global and detailed RGB-D views at the taught poses, compute
-g_x_d, and save the teach data next to the cell (with a picture of the features)."""
+g_x_d, and save the teach data next to the cell (with a picture of the features).
+
+On the simulated cell by default; ``--robot franka --host ADDRESS`` teaches on a Franka with
+its wrist camera (``--camera realsense``, or ``scene`` on franky-sim)."""
 
 from __future__ import annotations
 
@@ -15,7 +18,16 @@ from skills.cli import non_negative_int  # noqa: E402
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--cell", type=Path, required=True, help="cell YAML file")
-    parser.add_argument("--robot", choices=["mujoco"], default="mujoco", help="backend")
+    parser.add_argument(
+        "--robot", choices=["mujoco", "franka"], default="mujoco", help="backend (default mujoco)"
+    )
+    parser.add_argument("--host", help="franka: the robot's FCI address")
+    parser.add_argument(
+        "--camera",
+        choices=["realsense", "scene"],
+        default="realsense",
+        help="franka: the wrist camera (scene: the simulated cell rendered, for franky-sim)",
+    )
     parser.add_argument(
         "--seed",
         type=non_negative_int,
@@ -24,6 +36,8 @@ def main(argv=None) -> int:
     )
     parser.add_argument("--force", action="store_true", help="replace existing teach data")
     args = parser.parse_args(argv)
+    if (args.robot == "franka") != bool(args.host):
+        parser.error("--robot franka needs --host ADDRESS, and only it takes --host")
     from skills.cli import load_cell_or_report, note_first_compile
     from skills.errors import SkillsError
     from skills.teach import teach_folder
@@ -37,9 +51,12 @@ def main(argv=None) -> int:
         return 2
     note_first_compile()
     try:
-        from skills.teach_run import teach_in_simulation
+        from skills.teach_run import teach_in_simulation, teach_on_franka
 
-        saved, summary = teach_in_simulation(cell, args.seed, folder, args.force)
+        if args.robot == "franka":
+            saved, summary = teach_on_franka(cell, args.host, args.camera, folder, args.force)
+        else:
+            saved, summary = teach_in_simulation(cell, args.seed, folder, args.force)
     except SkillsError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1

@@ -22,6 +22,7 @@ fault the running command fails with the reason, and every later command fails a
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import multiprocessing
 import time
@@ -131,7 +132,9 @@ class FrankaRobot(ImpedanceCommands):
             self.close()
             raise
         self._reset_result()
-        self.set_stiffness(cell.controller.translational_stiffness, cell.controller.rotational_stiffness)
+        self.set_stiffness(
+            cell.controller.translational_stiffness, cell.controller.rotational_stiffness
+        )
         self._start_session()
 
     # --- the control process ---------------------------------------------------------------
@@ -279,7 +282,9 @@ class FrankaRobot(ImpedanceCommands):
     def capture(self) -> RGBDFrame:
         """Return a frame of the camera, stamped with the pose and time it was taken at."""
         if self.camera is None:
-            raise RobotError("no camera: give FrankaRobot a camera (tools/run.py --camera realsense)")
+            raise RobotError(
+                "no camera: give FrankaRobot a camera (tools/run.py --camera realsense)"
+            )
         state = self.state()
         return self.camera.capture(state.pose_ee_in_base, state.time)
 
@@ -297,10 +302,8 @@ class FrankaRobot(ImpedanceCommands):
         self._closed = True
         self._end_session()
         if self._process.is_alive():
-            try:
+            with contextlib.suppress(OSError):  # the process is already gone
                 self._conn.send("quit")
-            except (OSError, BrokenPipeError):
-                pass
             self._process.join(3.0)
         if self._process.is_alive():  # stuck in libfranka: do not leave it behind
             self._process.kill()

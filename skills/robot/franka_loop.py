@@ -18,6 +18,7 @@ the status block and the session ends with ``motion_finished`` (the robot then h
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import time
 from typing import NamedTuple
@@ -180,7 +181,9 @@ def _realtime_priority() -> str:
         _LATENCY_REQUEST.write(struct.pack("i", 0))
         got.append("CPU idle latency 0 us")
     except OSError:
-        got.append("CPU idle states as the system sets them (no permission for /dev/cpu_dma_latency)")
+        got.append(
+            "CPU idle states as the system sets them (no permission for /dev/cpu_dma_latency)"
+        )
     return ", ".join(got)
 
 
@@ -251,7 +254,7 @@ def _session(plf, robot, model, params, settings, shared, lock, conn, command) -
             last = start
             ticks += 1
             if ticks > 1 and gap > settings.stall_after:
-                raise _Stall(f"control loop stalled: {gap * 1000:.0f} ms between two ticks")
+                raise _StallError(f"control loop stalled: {gap * 1000:.0f} ms between two ticks")
             t = status[TIME] + dt.to_sec()
             locked = lock.acquire(False)
             try:
@@ -281,7 +284,7 @@ def _session(plf, robot, model, params, settings, shared, lock, conn, command) -
             if done:
                 return  # never readOnce after the last command: it would wait forever
             rs, dt = ctrl.readOnce()
-    except _Stall as exc:
+    except _StallError as exc:
         write_fault(shared, str(exc))
         _finish(plf, ctrl)
     except Exception as exc:  # a libfranka error: the robot has stopped itself
@@ -290,15 +293,13 @@ def _session(plf, robot, model, params, settings, shared, lock, conn, command) -
         status[RUNNING] = 0.0
 
 
-class _Stall(Exception):
+class _StallError(Exception):
     pass
 
 
 def _finish(plf, ctrl) -> None:
     """End a session this side stopped: one last command that finishes the motion."""
-    try:
-        out = plf.Torques([0.0] * 7)
-        out.motion_finished = True
+    out = plf.Torques([0.0] * 7)
+    out.motion_finished = True
+    with contextlib.suppress(Exception):  # the robot has already ended it: nothing to send
         ctrl.writeOnce(out)
-    except Exception:  # the robot has already ended it; nothing more to send
-        pass

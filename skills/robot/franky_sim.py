@@ -9,11 +9,11 @@ and a probe that connects counts as its one client, so neither is done.
 from __future__ import annotations
 
 import os
-import sys
 import shutil
 import signal
 import socket
 import subprocess
+import sys
 import threading
 from pathlib import Path
 
@@ -85,9 +85,7 @@ class FrankySim:
     def _raise_priority(self) -> str:
         try:
             for task in os.listdir(f"/proc/{self.process.pid}/task"):
-                os.sched_setscheduler(
-                    int(task), os.SCHED_FIFO, os.sched_param(SERVER_PRIORITY)
-                )
+                os.sched_setscheduler(int(task), os.SCHED_FIFO, os.sched_param(SERVER_PRIORITY))
             return f"SCHED_FIFO {SERVER_PRIORITY}"
         except (AttributeError, OSError):
             return "normal (no permission for a realtime priority)"

@@ -9,6 +9,8 @@ difference of more than 2 % (a different camera or resolution) is refused.
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 
 from skills.cell import Cell
@@ -48,7 +50,9 @@ class RealSenseCamera:
         try:
             profile = self._pipeline.start(config)
         except RuntimeError as exc:
-            raise RobotError(f"no RealSense camera started ({cam.width}x{cam.height}): {exc}") from exc
+            raise RobotError(
+                f"no RealSense camera started ({cam.width}x{cam.height}): {exc}"
+            ) from exc
         self._scale = profile.get_device().first_depth_sensor().get_depth_scale()
         self._align = rs.align(rs.stream.color)
         stream = profile.get_stream(rs.stream.color).as_video_stream_profile()
@@ -80,7 +84,5 @@ class RealSenseCamera:
         return RGBDFrame(rgb, depth, self.K.copy(), self.T_cam_ee.copy(), pose_ee_in_base, time)
 
     def close(self) -> None:
-        try:
+        with contextlib.suppress(RuntimeError):  # never started, or already stopped
             self._pipeline.stop()
-        except RuntimeError:  # never started, or already stopped
-            pass

@@ -1,0 +1,38 @@
+"""The simulated cell's wrist camera for an arm that has none: franky-sim.
+
+franky-sim simulates the arm alone, without the board or a camera. This camera renders the
+MuJoCo cell (board, slot, part in the hand) as the wrist camera would see it from the pose the
+real backend reports, so teach and PBVS run end to end through the Franka backend and its
+camera interface. The cell's camera errors (depth noise, dropout, mount and focal error of
+simulated robot ``seed``) apply as in the simulated cell; the board stays where it was taught.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from skills.cell import Cell
+from skills.robot.interface import RGBDFrame
+
+
+class SceneCamera:
+    """Renders the cell from wherever the arm's tool point is (a :class:`Camera`)."""
+
+    def __init__(self, cell: Cell, seed: int = 0):
+        from skills.robot.mujoco import MujocoRobot
+        from skills.sim import uncertainty
+
+        self._scene = MujocoRobot(
+            cell, np.random.default_rng(seed), hidden=uncertainty.robot(cell, seed)
+        )
+
+    def capture(self, pose_ee_in_base: np.ndarray, time: float) -> RGBDFrame:
+        """Pose the simulated arm at ``pose_ee_in_base`` and render its wrist camera."""
+        self._scene.reset_to_pose(pose_ee_in_base)
+        frame = self._scene.capture()
+        return dataclasses.replace(frame, pose_ee_in_base=pose_ee_in_base.copy(), time=time)
+
+    def close(self) -> None:
+        self._scene.close()

@@ -1,0 +1,70 @@
+"""The tools' Franka options: bad combinations and an absent robot give one line and exit 2."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _tool(name: str):
+    spec = importlib.util.spec_from_file_location(f"tool_{name}", ROOT / "tools" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.main
+
+
+def _exit_code(main, argv) -> int:
+    try:
+        return main(argv)
+    except SystemExit as exc:  # argparse
+        return exc.code
+
+
+@pytest.mark.parametrize(
+    ("tool", "argv", "says"),
+    [
+        ("run", ["trees/insert.yaml", "--robot", "franka"], "--robot franka needs --host"),
+        ("run", ["trees/insert.yaml", "--host", "127.0.0.1"], "--host is for --robot franka"),
+        ("run", ["--demo", "robot", "--robot", "franka", "--host", "h"], "simulation only"),
+        ("teach", ["--cell", "cells/ram.yaml", "--robot", "franka"], "needs --host"),
+        ("bench", ["vision", "--host", "127.0.0.1"], "only franka takes --host"),
+    ],
+)
+def test_bad_franka_options_are_one_usage_error(tool, argv, says, capsys):
+    assert _exit_code(_tool(tool), argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert says in err[-1]
+    assert not any("Traceback" in line for line in err)
+
+
+def test_no_robot_at_the_address_is_one_error_line(capsys, monkeypatch):
+    pytest.importorskip("pylibfranka")
+    from skills.robot.franky_sim import free_address
+
+    monkeypatch.chdir(ROOT)
+    host = free_address()  # nothing serves there
+    argv = ["trees/insert.yaml", "--robot", "franka", "--host", host, "--motion-only", "--quiet"]
+    assert _tool("run")(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1
+    assert err[0].startswith(f"error: cannot connect to the Franka at {host}")
+    assert _tool("bench")(["franka", "--host", host]) == 2
+    assert capsys.readouterr().err.strip().startswith("error: cannot connect to the Franka")
+
+
+def test_the_realsense_camera_without_its_library_says_how_to_install_it(ram_cell):
+    try:
+        import pyrealsense2  # noqa: F401
+
+        pytest.skip("pyrealsense2 is installed")
+    except ImportError:
+        pass
+    from skills.errors import RobotError
+    from skills.robot.realsense import RealSenseCamera
+
+    with pytest.raises(RobotError, match=r"needs pyrealsense2 .*pip install -e '\.\[realsense\]'"):
+        RealSenseCamera(ram_cell)
