@@ -155,7 +155,9 @@ def bench_franka(cell: Cell, host: str | None, seconds: float = 10.0) -> dict:
     rate, its compute time per tick (readOnce returned to writeOnce done), the share of late
     ticks (more than 2 ms after the one before) and how far the tool point drifted.
 
-    Without ``host``, franky-sim is started on a free loopback address for the measurement.
+    Without ``host``, franky-sim is started on a free loopback address for the measurement,
+    and a second session that computes nothing measures how late the server's own ticks come
+    (``server_late_ticks_ratio``): the share of late ticks the client cannot be blamed for.
     """
     import contextlib
 
@@ -168,7 +170,27 @@ def bench_franka(cell: Cell, host: str | None, seconds: float = 10.0) -> dict:
             host = server.host
         figures = _hold_on_franka(cell, host, seconds)
         figures["server"] = f"franky-sim at {host}, {server.priority}" if server else host
+        if server is not None:  # a real arm is not left floating on zero torque
+            ticks, late, gap = _bare_loop(host, seconds)
+            figures["server_late_ticks_ratio"] = round(late / ticks, 5)
+            figures["server_max_gap_ms"] = round(gap * 1000, 2)
     return figures
+
+
+def _bare_loop(host: str, seconds: float) -> tuple[int, int, float]:
+    import multiprocessing
+
+    from skills.robot.franka_loop import bare_loop
+
+    ctx = multiprocessing.get_context("spawn")
+    mine, theirs = ctx.Pipe()
+    process = ctx.Process(target=bare_loop, args=(host, seconds, theirs), daemon=True)
+    process.start()
+    ready = mine.poll(seconds + 30.0)
+    process.join(5.0)
+    if not ready:
+        raise RuntimeError("the bare loop did not report")
+    return mine.recv()
 
 
 def _hold_on_franka(cell: Cell, host: str, seconds: float) -> dict:

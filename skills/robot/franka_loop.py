@@ -303,3 +303,29 @@ def _finish(plf, ctrl) -> None:
     out.motion_finished = True
     with contextlib.suppress(Exception):  # the robot has already ended it: nothing to send
         ctrl.writeOnce(out)
+
+
+def bare_loop(host: str, seconds: float, conn) -> None:
+    """A torque session that computes nothing (zero torque: the robot's own gravity
+    compensation holds the arm up) for ``seconds``, at the priority the control process takes:
+    how late the robot's (or franky-sim's) own ticks come, with no client work at all. Sends
+    (ticks, late ticks, longest gap [s]) on ``conn``."""
+    gc.disable()
+    _realtime_priority()
+    import pylibfranka as plf
+
+    robot = plf.Robot(host, plf.RealtimeConfig.kIgnore)
+    ctrl = robot.start_torque_control()
+    ctrl.readOnce()
+    zeros = [0.0] * 7
+    n = max(2, int(seconds * 1000))
+    at = np.zeros(n)
+    for k in range(n):
+        at[k] = time.perf_counter()
+        out = plf.Torques(zeros)
+        out.motion_finished = k == n - 1
+        ctrl.writeOnce(out)
+        if k < n - 1:
+            ctrl.readOnce()
+    gaps = np.diff(at)
+    conn.send((n, int(np.count_nonzero(gaps > 0.002)), float(gaps.max())))
