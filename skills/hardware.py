@@ -65,6 +65,7 @@ def run_on_franka(
     motion_only: bool = False,
     camera: str = "none",
     on_change: Callable | None = None,
+    teach_dir: Path | None = None,
 ) -> HardwareResult:
     """Run the tree once on the Franka at ``host``; write the run folder.
 
@@ -73,6 +74,7 @@ def run_on_franka(
             rendered from the arm's pose (franky-sim), ``none`` for no camera (then only trees
             without vision nodes, or ``motion_only``, can run).
         motion_only: run only the tree's motion nodes.
+        teach_dir: the teach data to use (default: the cell's own).
 
     Raises:
         SkillsError: bad tree, missing teach data or policy, no robot or camera at the address.
@@ -80,7 +82,7 @@ def run_on_franka(
     from skills.insertion import choose_policy
     from skills.robot.franka import FrankaRobot
 
-    teach = load_teach(cell)
+    teach = load_teach(cell, teach_dir)
     table = None if motion_only else choose_policy(cell, policy)
     py_trees.blackboard.Blackboard.clear()
     root = load_tree(tree_path)

@@ -31,6 +31,9 @@ def _args(argv):
     )
     parser.add_argument("--fixed-board", action="store_true", help="leave the board where taught")
     parser.add_argument("--runs", type=Path, default=Path("runs"), help="where run folders go")
+    parser.add_argument(
+        "--teach", type=Path, help="teach data folder (default: the cell's, cells/teach/<cell>)"
+    )
     parser.add_argument("--quiet", action="store_true", help="do not draw the tree as it ticks")
     parser.add_argument("--picture", type=Path, help="demo: also save a PNG of the cell")
     parser.add_argument(
@@ -105,6 +108,7 @@ def _franka(cell, args) -> int:
             motion_only=args.motion_only,
             camera=args.camera,
             on_change=show,
+            teach_dir=args.teach,
         )
     except SkillsError as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -145,6 +149,7 @@ def _tree(cell, args) -> int:
             args.policy,
             on_change=show,
             moved=not args.fixed_board,
+            teach_dir=args.teach,
             motion_only=args.motion_only,
         )
     except SkillsError as exc:

@@ -35,6 +35,9 @@ def main(argv=None) -> int:
         help="which simulated robot (its calibration errors)",
     )
     parser.add_argument("--force", action="store_true", help="replace existing teach data")
+    parser.add_argument(
+        "--out", type=Path, help="where to write the teach data (default: the cell's teach folder)"
+    )
     args = parser.parse_args(argv)
     if (args.robot == "franka") != bool(args.host):
         parser.error("--robot franka needs --host ADDRESS, and only it takes --host")
@@ -45,7 +48,7 @@ def main(argv=None) -> int:
     cell = load_cell_or_report(args.cell)
     if cell is None:
         return 2
-    folder = teach_folder(cell)
+    folder = args.out or teach_folder(cell)
     if folder.exists() and not args.force:
         print(f"error: {folder}: teach data exists; pass --force to replace it", file=sys.stderr)
         return 2

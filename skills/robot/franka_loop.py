@@ -246,7 +246,7 @@ def _session(plf, robot, model, params, settings, shared, lock, conn, command) -
     tau = np.zeros(7)
     zeros = [0.0] * 7
     ticks = 0
-    last = time.perf_counter()
+    last = sent = time.perf_counter()
     try:
         while True:
             start = time.perf_counter()
@@ -254,7 +254,11 @@ def _session(plf, robot, model, params, settings, shared, lock, conn, command) -
             last = start
             ticks += 1
             if ticks > 1 and gap > settings.stall_after:
-                raise _StallError(f"control loop stalled: {gap * 1000:.0f} ms between two ticks")
+                waited = start - sent
+                raise _StallError(
+                    f"control loop stalled: {gap * 1000:.0f} ms between two ticks, "
+                    f"{waited * 1000:.0f} ms of it waiting for the robot's state"
+                )
             t = status[TIME] + dt.to_sec()
             locked = lock.acquire(False)
             try:
@@ -270,7 +274,8 @@ def _session(plf, robot, model, params, settings, shared, lock, conn, command) -
                 out.motion_finished = done
                 ctrl.writeOnce(out)
                 # the command is out: the rest of the tick's work is done while the robot moves
-                shared.tick_us[ticks % TICK_RING] = (time.perf_counter() - start) * 1e6
+                sent = time.perf_counter()
+                shared.tick_us[ticks % TICK_RING] = (sent - start) * 1e6
                 shared.tick_at[ticks % TICK_RING] = start
                 if locked:
                     _model_terms(rs, model, shared)
