@@ -71,8 +71,8 @@ press:
 
 safety:
   max_force: 60.0         # N, estimated; the press pushes 25 N, the arm's reflexes act at 80 N
-  workspace:              # m, base frame: the tool point over the table, never into the board
-    low: [0.25, -0.35, 0.055]
+  workspace:              # m, base frame: the tool point stays 9-11 mm above the seated one
+    low: [0.25, -0.35, 0.065]
     high: [0.80, 0.40, 0.65]
 
 franka:                   # a real arm's own reflexes (libfranka setCollisionBehavior)

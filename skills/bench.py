@@ -180,17 +180,28 @@ def bench_franka(cell: Cell, host: str | None, seconds: float = 10.0) -> dict:
 def _bare_loop(host: str, seconds: float) -> tuple[int, int, float]:
     import multiprocessing
 
+    from skills.errors import RobotError
     from skills.robot.franka_loop import bare_loop
 
     ctx = multiprocessing.get_context("spawn")
     mine, theirs = ctx.Pipe()
     process = ctx.Process(target=bare_loop, args=(host, seconds, theirs), daemon=True)
     process.start()
-    ready = mine.poll(seconds + 30.0)
-    process.join(5.0)
-    if not ready:
-        raise RuntimeError("the bare loop did not report")
-    return mine.recv()
+    try:
+        if not mine.poll(seconds + 30.0):
+            raise RobotError(f"the bare loop against {host} did not report")
+        kind, result = mine.recv()
+    except EOFError:
+        raise RobotError(
+            f"the bare loop against {host} ended (exit code {process.exitcode})"
+        ) from None
+    finally:
+        process.join(5.0)
+        if process.is_alive():
+            process.kill()
+    if kind != "ok":
+        raise RobotError(result)
+    return result
 
 
 def _hold_on_franka(cell: Cell, host: str, seconds: float) -> dict:
@@ -201,7 +212,8 @@ def _hold_on_franka(cell: Cell, host: str, seconds: float) -> dict:
     with FrankaRobot(cell, host) as robot:
         robot.advance(0.2)  # settle on the first set-point
         p0 = robot.state().pose_ee_in_base[:3, 3].copy()
-        since = robot.timing()["ticks"] + 1
+        before = robot.timing()
+        since = before["ticks"] + 1
         wall = time.perf_counter()
         while time.perf_counter() - wall < seconds and not robot.fault:
             robot.advance(0.1)
@@ -210,14 +222,14 @@ def _hold_on_franka(cell: Cell, host: str, seconds: float) -> dict:
         drift = float(np.linalg.norm(robot.state().pose_ee_in_base[:3, 3] - p0))
         fault = robot.fault
         priority = robot.priority
-    ticks = timing["window"]
+    ticks = timing["window"]  # the last ~two minutes, if the hold was longer
     return {
-        "loop_hz": round(ticks / wall, 1),
+        "loop_hz": round((timing["ticks"] - before["ticks"]) / wall, 1),
         "client_us_median": round(timing["client_us_median"], 1),
         "client_us_p99": round(timing["client_us_p99"], 1),
         "late_ticks_ratio": round(timing["late"] / max(ticks, 1), 5),
         "max_gap_ms": round(timing["max_gap_ms"], 2),
-        "busy_ticks": timing["busy"],
+        "busy_ticks": timing["busy"] - before["busy"],
         "hold_drift_mm": round(drift * 1000, 3),
         "ticks": ticks,
         "priority": priority,

@@ -464,6 +464,13 @@ def _check_safety(cell: Cell, src) -> None:
                     f"{list(getattr(box, side))}",
                 )
     franka = cell.franka
+    reflex = min(franka.collision_force[:3])
+    if reflex <= cell.safety.max_force:
+        raise src.error(
+            "franka.collision_force",
+            f"must be above safety.max_force ({cell.safety.max_force} N) along x, y and z, so "
+            f"the loop's limit acts before the arm's reflex, got {list(franka.collision_force)}",
+        )
     for low, high in (("contact_torque", "collision_torque"), ("contact_force", "collision_force")):
         lows, highs = getattr(franka, low), getattr(franka, high)
         if any(h < lo for lo, h in zip(lows, highs, strict=True)):

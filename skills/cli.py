@@ -20,13 +20,15 @@ def load_cell_or_report(path: Path) -> Cell | None:
         return None
 
 
-def note_first_compile() -> None:
-    """Say so when this run will first compile the simulated arm's loop (once per install)."""
+def note_first_compile(real_arm: bool = False) -> None:
+    """Say so when this run will first compile the 1 kHz loop (once per install): the
+    simulated arm's, or (``real_arm``) the Franka backend's."""
     from skills.robot.mujoco_loop import is_compiled
 
-    if not is_compiled():
+    if not is_compiled(real_arm):
+        which = "the Franka backend's" if real_arm else "the simulated arm's"
         print(
-            "compiling the simulated arm's 1 kHz loop (first run only, about 15 s)...",
+            f"compiling {which} 1 kHz loop (first run only, about 15 s)...",
             file=sys.stderr,
             flush=True,
         )

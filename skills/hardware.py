@@ -6,6 +6,7 @@ run (no simulator truth: there is none), and ``summary.json`` with the loop's ti
 
 from __future__ import annotations
 
+import contextlib
 import datetime
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -39,9 +40,6 @@ class HardwareResult:
     run_dir: str
 
 
-CAMERAS = ("none", "realsense", "scene")
-
-
 def open_camera(cell: Cell, camera: str):
     """Return the named camera: ``realsense`` (on the wrist), ``scene`` (the simulated cell
     rendered from the arm's pose, for franky-sim) or ``none`` (None)."""
@@ -54,6 +52,22 @@ def open_camera(cell: Cell, camera: str):
 
         return SceneCamera(cell)
     return None
+
+
+@contextlib.contextmanager
+def franka_with_camera(cell: Cell, host: str, camera: str):
+    """Open the camera, then the Franka with it; close both on leaving, or if either fails."""
+    from skills.robot.franka import FrankaRobot
+
+    eye = open_camera(cell, camera)
+    try:
+        robot = FrankaRobot(cell, host, camera=eye)
+    except BaseException:
+        if eye is not None:
+            eye.close()
+        raise
+    with robot:
+        yield robot
 
 
 def run_on_franka(
@@ -80,7 +94,6 @@ def run_on_franka(
         SkillsError: bad tree, missing teach data or policy, no robot or camera at the address.
     """
     from skills.insertion import choose_policy
-    from skills.robot.franka import FrankaRobot
 
     teach = load_teach(cell, teach_dir)
     table = None if motion_only else choose_policy(cell, policy)
@@ -90,10 +103,9 @@ def run_on_franka(
         root = motion_phases(root)
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     run_dir = Path(runs_root) / f"{cell.name}-franka-{stamp}"
-    eye = open_camera(cell, camera)
     log = JsonLog(run_dir / "log.jsonl")
     try:
-        with FrankaRobot(cell, host, camera=eye) as robot:
+        with franka_with_camera(cell, host, camera) as robot:
             setup = {"cell": cell, "rng": np.random.default_rng(0), "teach": teach}
             if table is not None:
                 setup["policy"] = table

@@ -45,13 +45,11 @@ def teach_on_franka(
     Raises:
         SkillsError: no robot or camera, or a view could not be captured.
     """
-    from skills.hardware import open_camera
-    from skills.robot.franka import FrankaRobot
+    from skills.hardware import franka_with_camera
 
-    eye = open_camera(cell, camera)
-    if eye is None:
+    if camera == "none":
         raise SkillsError("teaching needs a camera: --camera realsense (or scene on franky-sim)")
-    with FrankaRobot(cell, host, camera=eye) as robot:
+    with franka_with_camera(cell, host, camera) as robot:
         frames, robot_s = _capture_views(robot, cell)
     made_on = f"franka {host}, camera {camera}"
     return _save(cell, frames, made_on, 0, folder, force, f"{robot_s:.1f} s on the arm")

@@ -616,7 +616,13 @@ RELATION_ERRORS = [
     pytest.param(
         "franka.collision_force",
         lambda c: [10.0, *c.franka.collision_force[1:]],
-        ["franka.collision_force must be >= franka.contact_force", "got [10.0"],
+        ["franka.collision_force must be above safety.max_force (60.0 N)", "got [10.0"],
+        id="reflex-below-the-force-limit",
+    ),
+    pytest.param(
+        "franka.collision_force",
+        lambda c: [*c.franka.collision_force[:3], 10.0, 30.0, 30.0],
+        ["franka.collision_force must be >= franka.contact_force", "got [80.0, 80.0, 80.0, 10.0"],
         id="reflex-below-contact",
     ),
     pytest.param(

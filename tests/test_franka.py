@@ -59,7 +59,9 @@ def test_holds_moves_and_presses_on_travel(franky, ram_cell):
         assert result.travel >= 0.003
         assert not robot.fault
         timing = robot.timing()
-        assert timing["ticks"] > 1500 and timing["client_us_median"] > 0
+        assert timing["window"] == timing["ticks"] > 1500  # every tick of the session timed
+        assert timing["late"] < 0.05 * timing["ticks"]  # the loop keeps up with the server
+        assert timing["client_us_median"] < 1000  # a tick's work fits in its millisecond
 
 
 def test_a_press_out_of_the_workspace_stops_and_holds(franky, ram_cell):
@@ -76,14 +78,18 @@ def test_a_press_out_of_the_workspace_stops_and_holds(franky, ram_cell):
         robot.press(10.0, 0.02, 5.0)
         result = _wait(robot)
         assert result.status is MotionStatus.FAILED
-        assert result.reason.startswith("workspace limit: the tool point's z reached")
+        assert result.reason.startswith("workspace limit: the motion took the tool point's z")
         robot.advance(0.5)
         assert robot.state().pose_ee_in_base[2, 3] == pytest.approx(0.515, abs=1e-3)
         assert not robot.fault  # a limit stops the motion, not the session
         goal = robot.state().pose_ee_in_base.copy()
         goal[2, 3] = 0.5
-        robot.move_to(goal)  # and a goal outside it is refused
+        robot.move_to(goal)  # a goal outside it is refused
         assert robot.motion().reason.startswith("goal outside the workspace")
+        robot.move_relative(np.array([0, 0, -0.01, 0, 0, 0]))  # backing off up is not
+        assert _wait(robot).reason == "reached"
+        robot.advance(0.3)
+        assert robot.state().pose_ee_in_base[2, 3] > 0.523
 
 
 def test_a_stalled_loop_is_a_fault_with_its_reason_and_recover_restarts(franky, ram_cell):
@@ -119,7 +125,7 @@ def test_the_server_killed_mid_motion_ends_in_a_failure(franky, ram_cell):
         start = time.perf_counter()
         robot.advance(5.0)  # returns once the loop has failed
         assert time.perf_counter() - start < 4.0
-        assert "Timeout" in robot.fault or "ended" in robot.fault
+        assert robot.fault == "NetworkException: libfranka: UDP receive: Timeout"
         assert robot.motion().status is MotionStatus.FAILED
         assert robot.motion().reason == robot.fault
         robot.move_relative(np.array([0.01, 0, 0, 0, 0, 0]))
@@ -194,3 +200,56 @@ def test_teach_and_pbvs_run_through_the_franka_backend_and_its_camera(franky, ra
     assert result.status == "SUCCESS", result.message
     assert root.children[1].feedback_message.startswith("at the taught view")
     assert np.linalg.norm(final - teach.T_detailed[:3, 3]) < BACKENDS_ATOL
+
+
+def test_a_lost_robot_fails_the_running_node_with_the_reason(franky, ram_cell):
+    import threading
+
+    from skills.robot.franka import FrankaRobot
+    from skills.runner import run_tree
+    from skills.teach import load_teach
+    from skills.trees import load_tree, motion_phases
+
+    py_trees.blackboard.Blackboard.clear()
+    root = motion_phases(load_tree("trees/insert.yaml"))
+    setup = {"cell": ram_cell, "rng": np.random.default_rng(0), "teach": load_teach(ram_cell)}
+    with FrankaRobot(ram_cell, franky.host) as robot:
+        threading.Timer(1.0, franky.kill).start()  # during the move to the global view
+        start = time.perf_counter()
+        result = run_tree(root, robot, setup)
+    assert time.perf_counter() - start < 10.0
+    assert result.status == "FAILURE"
+    assert "go to the global view" in result.message
+    assert "UDP receive: Timeout" in result.message
+
+
+def test_a_dead_control_process_is_a_fault_not_a_hang(franky, ram_cell):
+    import os
+    import signal
+
+    from skills.robot.franka import FrankaRobot
+
+    with FrankaRobot(ram_cell, franky.host) as robot:
+        robot.advance(0.2)
+        robot.move_relative(np.array([0.02, 0, 0, 0, 0, 0]), speed=0.02)
+        os.kill(robot._process.pid, signal.SIGKILL)
+        start = time.perf_counter()
+        robot.advance(1.0)
+        robot.state()  # the lock the dead process may have held does not block
+        assert time.perf_counter() - start < 3.0
+        assert robot.fault == "the control process ended (exit code -9)"
+        assert robot.motion().status is MotionStatus.FAILED
+        assert robot.motion().reason == robot.fault
+
+
+def test_the_end_effector_must_be_the_franka_hands_tool_point():
+    from skills.robot.franka_loop import end_effector_problem
+
+    hand = np.eye(4)
+    c = np.cos(-np.pi / 4)
+    hand[:2, :2] = [[c, c], [-c, c]]  # -45 deg about z
+    hand[2, 3] = 0.1034
+    assert end_effector_problem(hand) == ""
+    flange = np.eye(4)  # no end effector set in Desk
+    assert end_effector_problem(flange).startswith("its end effector is 103.4 mm and 45.0 deg off")
+    assert "set the Franka Hand as end effector in Desk" in end_effector_problem(flange)

@@ -415,7 +415,7 @@ def test_move_to_pose_refuses_a_pose_outside_the_workspace(ram_cell, ram_robot):
     node = make(MoveToPose, pose="global_view")
     assert run(node, ram_robot, cell=_global_view_at(ram_cell, (0.0, 0.173, 0.7))) is Status.FAILURE
     assert "goal outside the workspace" in node.feedback_message
-    assert "safety.workspace is low [0.25, -0.35, 0.055], high [0.8, 0.4, 0.65]" in (
+    assert "safety.workspace is low [0.25, -0.35, 0.065], high [0.8, 0.4, 0.65]" in (
         node.feedback_message
     )
     assert np.linalg.norm(ram_robot.state().pose_ee_in_base[:3, 3] - start) < 1e-3  # not moved

@@ -261,6 +261,10 @@ def test_a_press_past_the_force_limit_stops_and_holds_with_the_reason(ram_cell, 
         assert np.linalg.norm(robot.state().pose_ee_in_base[:3, 3] - held) < HOLD_ATOL
         assert np.linalg.norm(robot.wrench_ee()[:3]) < 15.0  # the push has stopped
         assert robot._loop.K[0] == cell.controller.translational_stiffness  # stiffness kept
+        robot.press(25.0, 0.02, 3.0)  # pushing on: stopped again
+        assert run(robot).reason.startswith("force limit")
+        robot.move_relative(np.array([0, 0, -0.005, 0, 0, 0]))  # backing off is never stopped
+        assert run(robot).reason == "reached"
 
 
 def test_a_press_out_of_the_workspace_stops_at_its_edge(ram_cell, ram_model, rng):
@@ -274,10 +278,13 @@ def test_a_press_out_of_the_workspace_stops_at_its_edge(ram_cell, ram_model, rng
         robot.press(10.0, 0.01, 3.0)
         result = run(robot)
         assert result.status is MotionStatus.FAILED
-        assert result.reason.startswith("workspace limit: the tool point's z reached")
+        assert result.reason.startswith("workspace limit: the motion took the tool point's z to")
         assert "past safety.workspace.low" in result.reason
         robot.advance(0.5)
         assert robot.state().pose_ee_in_base[2, 3] == pytest.approx(low, abs=5e-4)
+        robot.move_relative(np.array([0, 0, -0.005, 0, 0, 0]))  # back off, up: back inside
+        assert run(robot).reason == "reached"
+        assert robot.state().pose_ee_in_base[2, 3] > low + 0.004
 
 
 def test_a_move_to_a_goal_outside_the_workspace_is_refused(ram_robot, ram_cell):

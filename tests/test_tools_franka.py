@@ -53,7 +53,9 @@ def test_no_robot_at_the_address_is_one_error_line(capsys, monkeypatch):
     assert len(err) == 1
     assert err[0].startswith(f"error: cannot connect to the Franka at {host}")
     assert _tool("bench")(["franka", "--host", host]) == 2
-    assert capsys.readouterr().err.strip().startswith("error: cannot connect to the Franka")
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1
+    assert err[0].startswith(f"error: cannot connect to the Franka at {host}")
 
 
 def test_the_realsense_camera_without_its_library_says_how_to_install_it(ram_cell):

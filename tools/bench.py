@@ -46,7 +46,7 @@ def main(argv=None) -> int:
     cell = load_cell_or_report(args.cell)
     if cell is None:
         return 2
-    note_first_compile()
+    note_first_compile(real_arm=args.what == "franka")
     if args.what == "vision":
         figures = bench_vision(cell)
     elif args.what == "franka":

@@ -40,7 +40,7 @@ def _args(argv):
         "--robot",
         choices=["sim", "franka"],
         default="sim",
-        help="sim: the MuJoCo cell (default); franka: a Franka FR3/Panda (or franky-sim) at --host",
+        help="sim: the MuJoCo cell (default); franka: a Franka FR3 (or franky-sim) at --host",
     )
     parser.add_argument("--host", help="the Franka's FCI address (with --robot franka)")
     parser.add_argument(
@@ -81,7 +81,7 @@ def main(argv=None) -> int:
     if args.tree is not None and not args.tree.exists():
         print(f"error: {args.tree}: no such tree file (see trees/)", file=sys.stderr)
         return 2
-    note_first_compile()
+    note_first_compile(real_arm=args.robot == "franka")
     if args.demo:
         return _demo(cell, args)
     if args.robot == "franka":

@@ -42,7 +42,7 @@ def main(argv=None) -> int:
     if (args.robot == "franka") != bool(args.host):
         parser.error("--robot franka needs --host ADDRESS, and only it takes --host")
     from skills.cli import load_cell_or_report, note_first_compile
-    from skills.errors import SkillsError
+    from skills.errors import RobotError, SkillsError
     from skills.teach import teach_folder
 
     cell = load_cell_or_report(args.cell)
@@ -52,7 +52,7 @@ def main(argv=None) -> int:
     if folder.exists() and not args.force:
         print(f"error: {folder}: teach data exists; pass --force to replace it", file=sys.stderr)
         return 2
-    note_first_compile()
+    note_first_compile(real_arm=args.robot == "franka")
     try:
         from skills.teach_run import teach_in_simulation, teach_on_franka
 
@@ -60,6 +60,9 @@ def main(argv=None) -> int:
             saved, summary = teach_on_franka(cell, args.host, args.camera, folder, args.force)
         else:
             saved, summary = teach_in_simulation(cell, args.seed, folder, args.force)
+    except RobotError as exc:  # no robot or camera to teach with: as for a missing file
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     except SkillsError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1

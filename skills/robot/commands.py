@@ -67,60 +67,80 @@ class ImpedanceCommands:
         s.v_sp[:] = 0.0
         s.ff[:] = 0.0
 
+    def _set_limit_baseline(self) -> None:
+        """Record where the command starts from, for the loop's limits (``command[12:14]``):
+        a command that starts past a limit may go on while it does not go further."""
+        s = self._loop
+        box = self.cell.safety.workspace
+        p = s.T_sp[:3, 3]
+        s.command[12] = float(np.linalg.norm(s.wrench[:3]))
+        # as loop.outside, in numpy: this runs while the loop waits for the guard
+        s.command[13] = float(
+            np.maximum(np.maximum(np.subtract(box.low, p), p - box.high), 0).sum()
+        )
+
     def _start(self, kind: str) -> None:
         self._clear_command()
         self._kind = kind
         self._command_t0 = self._now()
         self._result = MotionResult(kind, MotionStatus.RUNNING)
 
-    @_guarded
-    def move_to(self, pose_ee_in_base: np.ndarray, speed: float | None = None) -> None:
+    def move_to(self, pose_ee_in_base: np.ndarray, speed: float | None = None, start=None) -> None:
         """Move the set-point to a pose along a jerk-limited straight line.
 
         Args:
             pose_ee_in_base: goal pose, 4x4.
             speed: translational speed limit [m/s], at most the cell's; rotation speed,
                 acceleration and jerk limits are scaled alike, so a slow move is also gentle.
+            start: where the line starts (default: the current set-point).
+
+        The trajectory is planned outside the guard: a loop in another process keeps running
+        meanwhile, and only the copy into its state is guarded.
         """
         box = self.cell.safety.workspace
         p = np.asarray(pose_ee_in_base, float)[:3, 3]
         if np.any(p < box.low) or np.any(p > box.high):
-            self._start("move")
-            self._result = MotionResult(
-                "move",
-                MotionStatus.FAILED,
-                f"goal outside the workspace: the tool point would be at "
-                f"{[round(float(v), 4) for v in p]} m, the cell's safety.workspace is "
-                f"low {list(box.low)}, high {list(box.high)}; not moved",
-            )
+            with self._guard():
+                self._start("move")
+                self._result = MotionResult(
+                    "move",
+                    MotionStatus.FAILED,
+                    f"goal outside the workspace: the tool point would be at "
+                    f"{[round(float(v), 4) for v in p]} m, the cell's safety.workspace is "
+                    f"low {list(box.low)}, high {list(box.high)}; not moved",
+                )
             return
         ctrl = self.cell.controller
         lin, ang = ctrl.max_velocity
         scale = 1.0 if speed is None else min(1.0, speed / lin)
         s = self._loop
-        start = s.T_sp.copy()
+        if start is None:
+            with self._guard():
+                start = s.T_sp.copy()
         acc, jerk = np.array(ctrl.max_acceleration) * scale, np.array(ctrl.max_jerk) * scale
         trajectory = CartesianTrajectory(
             start, pose_ee_in_base, (lin * scale, ang * scale), acc, jerk
         )
-        self._start("move")
-        s.profiles[:] = trajectory.profiles
-        s.T_start[:] = trajectory.T_start
-        s.vectors[0] = trajectory.axis
-        s.command[:2] = (self._now(), trajectory.duration)
-        s.ints[0] = loop.MOVE
+        with self._guard():
+            self._start("move")
+            s.T_sp[:] = start
+            s.profiles[:] = trajectory.profiles
+            s.T_start[:] = trajectory.T_start
+            s.vectors[0] = trajectory.axis
+            s.command[:2] = (self._now(), trajectory.duration)
+            self._set_limit_baseline()
+            s.ints[0] = loop.MOVE
 
-    @_guarded
     def move_relative(self, delta_ee: np.ndarray, speed: float | None = None) -> None:
         """Move by ``delta_ee`` = (translation [m], rotation vector [rad]) in the EE frame.
 
         The goal is taken from the current measured pose, x_des = x_t + u (never a far target).
         """
         delta = np.asarray(delta_ee, float)
-        T = self._loop.terms.T.copy()
+        with self._guard():
+            T = self._loop.terms.T.copy()
         goal = T @ make_transform(rotvec_matrix(delta[3:]), delta[:3])
-        self._loop.T_sp[:] = T
-        self.move_to(goal, speed)
+        self.move_to(goal, speed, start=T)
 
     @_guarded
     def press(
@@ -165,6 +185,7 @@ class ImpedanceCommands:
             speed,
             radius,
         )
+        self._set_limit_baseline()
         s.ints[0] = loop.PRESS
 
     @_guarded

@@ -1,4 +1,5 @@
-"""A real Franka (FR3 / Panda) behind the Robot protocol, on pylibfranka (extra ``franka``).
+"""A real Franka FR3 behind the Robot protocol, on pylibfranka (extra ``franka``; it wraps
+libfranka 0.21, which speaks to the FR3 only: a Panda needs libfranka 0.9).
 
 The robot's own 1 kHz torque session runs in a control process of its own
 (:mod:`skills.robot.franka_loop`): each tick reads the state (``readOnce``), computes the
@@ -43,6 +44,7 @@ LATE_AFTER = 0.002  # [s] a tick later than this after the last one is late
 STALL_AFTER = 0.05  # [s] a gap this long ends the session (a real robot aborts at ~20 ms)
 CONNECT_TIMEOUT = 30.0  # [s] to start the control process, connect and compile
 POLL = 0.0005  # [s] how often advance() looks at the robot's time
+GUARD_WAIT = 0.2  # [s] between looks at the control process while waiting for the lock
 
 
 def part_load(cell: Cell) -> tuple[float, tuple, tuple]:
@@ -74,7 +76,7 @@ def loop_params(cell: Cell) -> loop.Params:
         np.zeros(7),
         np.zeros(7, np.int64),
         0,
-        0.005,
+        loop.PRESS_SPEED,
         *loop.safety_params(cell),
     )
 
@@ -126,35 +128,49 @@ class FrankaRobot(ImpedanceCommands):
         self._closed = False
         child.close()
         self._fault = ""
+        self._request_id = 0
         try:
             self.priority = self._request(None, "ready", CONNECT_TIMEOUT)
-        except RobotError:
+            self._reset_result()
+            self.set_stiffness(
+                cell.controller.translational_stiffness, cell.controller.rotational_stiffness
+            )
+            self._start_session()
+        except BaseException:  # leave no control process, session or camera behind
             self.close()
             raise
-        self._reset_result()
-        self.set_stiffness(
-            cell.controller.translational_stiffness, cell.controller.rotational_stiffness
-        )
-        self._start_session()
 
     # --- the control process ---------------------------------------------------------------
 
     def _request(self, request: str | None, expect: str, timeout: float) -> str:
-        """Send ``request`` (None: only listen), wait for the answer ``expect``, return its
-        message."""
+        """Send ``request`` (None: only listen for the first answer), wait for the answer
+        ``expect`` to it, return its message. Requests are numbered: a late answer to an
+        earlier request that timed out is dropped."""
+        if request is not None:
+            self._request_id += 1
+        number = self._request_id
+        deadline = time.perf_counter() + timeout
         try:
             if request is not None:
-                self._conn.send(request)
-            if not self._conn.poll(timeout):
-                raise RobotError(f"the control process did not answer {request or 'start'!r}")
-            kind, message = self._conn.recv()
-        except (EOFError, OSError, BrokenPipeError):
+                self._conn.send((number, request))
+            while True:
+                left = deadline - time.perf_counter()
+                if left <= 0 or not self._conn.poll(left):
+                    raise RobotError(
+                        f"the control process did not answer {request or 'start'!r} "
+                        f"within {timeout:.0f} s"
+                    )
+                answer, kind, message = self._conn.recv()
+                if answer == number:
+                    break
+        except (EOFError, OSError):
             raise RobotError(f"the control process ended ({self._exit_reason()})") from None
         if kind != expect:
-            raise RobotError(message)
+            raise RobotError(message or f"the control process answered {kind!r} to {request!r}")
         return message
 
     def _exit_reason(self) -> str:
+        self._process.join(1.0)  # it may still be on its way out
         code = self._process.exitcode
         return "still running" if code is None else f"exit code {code}"
 
@@ -167,25 +183,46 @@ class FrankaRobot(ImpedanceCommands):
     def _now(self) -> float:
         return float(self._status[fl.TIME])
 
+    @contextlib.contextmanager
     def _guard(self):
-        return self._lock
+        """The lock both processes take around the loop's state. A control process that died
+        holding it cannot release it: then the state is written unguarded (nobody else reads
+        it any more) and the session is a fault."""
+        while not self._lock.acquire(timeout=GUARD_WAIT):
+            if not self._process.is_alive():
+                self._fault = self._fault or f"the control process ended ({self._exit_reason()})"
+                yield
+                return
+        try:
+            yield
+        finally:
+            self._lock.release()
 
     def _poll(self) -> None:
         """Take the loop's event and notice a fault (the session ended, or time stopped)."""
         if self._loop.ints[1] != loop.NO_EVENT:  # only the loop sets it: look before locking
-            with self._lock:
+            with self._guard():
                 if self._result.status is MotionStatus.RUNNING:
                     self._take_event()
                 else:  # the command it ended was stopped already
                     self._loop.ints[1] = loop.NO_EVENT
         if self._fault:
+            if self._result.status is MotionStatus.RUNNING:
+                self._failed(self._fault)
             return
-        if self._status[fl.FAULT_LEN] > 0:
-            self._failed(fl.read_fault(self._shared))
-        elif not self._process.is_alive():
-            self._failed(f"the control process ended ({self._exit_reason()})")
-        elif self._status[fl.RUNNING] == 0:
-            self._failed("the torque session has ended")
+        # The loop writes the reason before it clears RUNNING, and a process dies after both:
+        # so look at RUNNING and life first, then at the reason.
+        alive = self._process.is_alive()
+        running = self._status[fl.RUNNING] > 0
+        if not (alive and running):
+            reason = fl.read_fault(self._shared)
+            if not reason:
+                reason = (
+                    "the torque session has ended"
+                    if alive
+                    else f"the control process ended ({self._exit_reason()})"
+                )
+            self._failed(reason)
         else:
             t = self._status[fl.TIME]
             wall = time.perf_counter()
@@ -235,7 +272,7 @@ class FrankaRobot(ImpedanceCommands):
         """Run libfranka's automatic error recovery and start a new torque session."""
         self._end_session()
         self._request("recover", "ok", 10.0)
-        with self._lock:
+        with self._guard():
             self._reset_result()
         self._start_session()
 
@@ -264,12 +301,12 @@ class FrankaRobot(ImpedanceCommands):
 
     def wrench_ee(self) -> np.ndarray:
         """Return the robot's estimated external wrench at the EE, EE frame [N, Nm]."""
-        with self._lock:
+        with self._guard():
             return self._loop.wrench.copy()
 
     def state(self) -> RobotState:
         """Return the robot's state as the loop last read it."""
-        with self._lock:
+        with self._guard():
             return RobotState(
                 self._now(),
                 self._shared.q.copy(),
@@ -303,7 +340,7 @@ class FrankaRobot(ImpedanceCommands):
         self._end_session()
         if self._process.is_alive():
             with contextlib.suppress(OSError):  # the process is already gone
-                self._conn.send("quit")
+                self._conn.send((0, "quit"))
             self._process.join(3.0)
         if self._process.is_alive():  # stuck in libfranka: do not leave it behind
             self._process.kill()
@@ -311,6 +348,7 @@ class FrankaRobot(ImpedanceCommands):
         self._conn.close()
         if self.camera is not None:
             self.camera.close()
+            self.camera = None
 
     def __enter__(self) -> FrankaRobot:
         return self

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import contextlib
 import gc
+import signal
 import time
 from typing import NamedTuple
 
@@ -116,45 +117,79 @@ def read_fault(shared: Shared) -> str:
 
 
 def serve(host: str, params: loop.Params, settings: Settings, buffer, lock, conn) -> None:
-    """The control process: connect, configure, then answer requests until ``quit``."""
+    """The control process: connect, configure, then answer requests until ``quit``.
+
+    Requests come as (number, name); every answer is (number, kind, message), the first one
+    (number 0) saying whether the robot is ready.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the tree's: it ends the session
     gc.disable()  # a collection inside a tick would make it late; the loop allocates little
     realtime = _realtime_priority()
     shared = attach(buffer)
     try:
         import pylibfranka as plf
-
+    except ImportError:
+        conn.send((0, "error", "the Franka backend needs pylibfranka: pip install -e '.[franka]'"))
+        return
+    try:
         robot = plf.Robot(host, plf.RealtimeConfig.kIgnore)
         model = robot.load_model()
+    except Exception as exc:  # libfranka raises its own types, all of them end here
+        conn.send((0, "error", f"cannot connect to the Franka at {host}: {exc}"))
+        return
+    try:
+        problem = end_effector_problem(np.reshape(robot.read_once().F_T_EE, (4, 4), order="F"))
+        if problem:
+            conn.send((0, "error", f"the Franka at {host}: {problem}"))
+            return
         robot.set_collision_behavior(*[list(map(float, v)) for v in settings.collision])
         mass, com, inertia = settings.load
         robot.set_load(float(mass), list(map(float, com)), list(map(float, inertia)))
-    except ImportError:
-        conn.send(("error", "the Franka backend needs pylibfranka: pip install -e '.[franka]'"))
-        return
-    except Exception as exc:  # libfranka raises its own types, all of them end here
-        conn.send(("error", f"cannot connect to the Franka at {host}: {exc}"))
-        return
-    try:
         command = _compiled_command(params, shared.state)
     except Exception as exc:
-        conn.send(("error", f"cannot compile the control loop: {exc}"))
+        conn.send((0, "error", f"cannot set up the Franka at {host}: {exc}"))
         return
-    conn.send(("ready", realtime))
+    conn.send((0, "ready", realtime))
     while True:
         try:
-            request = conn.recv()
+            number, request = conn.recv()
         except (EOFError, OSError):
             return  # the tree's process is gone
         if request == "session":
-            _session(plf, robot, model, params, settings, shared, lock, conn, command)
+            _session(plf, robot, model, params, settings, shared, lock, conn, command, number)
         elif request == "recover":
             try:
                 robot.automatic_error_recovery()
-                conn.send(("ok", ""))
+                conn.send((number, "ok", ""))
             except Exception as exc:
-                conn.send(("error", f"error recovery failed: {exc}"))
+                conn.send((number, "error", f"error recovery failed: {exc}"))
         elif request == "quit":
             return
+
+
+EE_ATOL = 0.001  # [m] the robot's end effector off the Franka Hand's tool point
+EE_ANGLE = 1.0  # [deg]
+
+
+def end_effector_problem(F_T_EE: np.ndarray) -> str:
+    """Say what is wrong if the robot's end effector (flange to EE, set in Desk and by
+    ``setEE``) is not the Franka Hand's tool point that the cells and teach data assume."""
+    from skills.control import fr3
+    from skills.transforms import rotvec
+
+    expected = np.eye(4)
+    c, s = np.cos(-np.pi / 4), np.sin(-np.pi / 4)
+    expected[:2, :2] = [[c, -s], [s, c]]
+    expected[2, 3] = fr3.TCP_OFFSET
+    shift = float(np.linalg.norm(F_T_EE[:3, 3] - expected[:3, 3]))
+    angle = float(np.degrees(np.linalg.norm(rotvec(F_T_EE[:3, :3] @ expected[:3, :3].T))))
+    if shift <= EE_ATOL and angle <= EE_ANGLE:
+        return ""
+    return (
+        f"its end effector is {shift * 1000:.1f} mm and {angle:.1f} deg off the Franka Hand's "
+        f"tool point ({fr3.TCP_OFFSET} m along the flange's z, -45 deg about it): set the "
+        "Franka Hand as end effector in Desk"
+    )
 
 
 def _realtime_priority() -> str:
@@ -221,7 +256,10 @@ def _model_terms(rs, model, shared: Shared) -> None:
     shared.q[:] = rs.q
 
 
-def _session(plf, robot, model, params, settings, shared, lock, conn, command) -> None:
+BUSY_LIMIT = 20  # ticks in a row without the lock (the tree's process holding it) is a fault
+
+
+def _session(plf, robot, model, params, settings, shared, lock, conn, command, number) -> None:
     status, state = shared.status, shared.state
     status[STOP] = 0.0
     status[FAULT_LEN] = 0.0
@@ -239,13 +277,13 @@ def _session(plf, robot, model, params, settings, shared, lock, conn, command) -
             state.tau[:] = 0.0
             status[TIME] = 0.0
     except Exception as exc:
-        conn.send(("error", f"cannot start a torque session: {exc}"))
+        conn.send((number, "error", f"cannot start a torque session: {exc}"))
         return
     status[RUNNING] = 1.0
-    conn.send(("started", ""))
+    conn.send((number, "started", ""))
     tau = np.zeros(7)
     zeros = [0.0] * 7
-    ticks = 0
+    ticks = busy = 0
     last = sent = time.perf_counter()
     try:
         while True:
@@ -261,6 +299,13 @@ def _session(plf, robot, model, params, settings, shared, lock, conn, command) -
                 )
             t = status[TIME] + dt.to_sec()
             locked = lock.acquire(False)
+            busy = 0 if locked else busy + 1
+            if busy:
+                status[BUSY] += 1
+                if busy >= BUSY_LIMIT:  # before writing: a finished session's last command
+                    raise _StallError(
+                        f"the tree's process held the loop's state for {busy} ticks in a row"
+                    )
             try:
                 if locked:
                     _measure(rs, shared)
@@ -279,8 +324,6 @@ def _session(plf, robot, model, params, settings, shared, lock, conn, command) -
                 shared.tick_at[ticks % TICK_RING] = start
                 if locked:
                     _model_terms(rs, model, shared)
-                else:
-                    status[BUSY] += 1
             finally:
                 if locked:
                     lock.release()
@@ -314,23 +357,28 @@ def bare_loop(host: str, seconds: float, conn) -> None:
     """A torque session that computes nothing (zero torque: the robot's own gravity
     compensation holds the arm up) for ``seconds``, at the priority the control process takes:
     how late the robot's (or franky-sim's) own ticks come, with no client work at all. Sends
-    (ticks, late ticks, longest gap [s]) on ``conn``."""
+    ("ok", (ticks, late ticks, longest gap [s])) or ("error", reason) on ``conn``."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     gc.disable()
     _realtime_priority()
-    import pylibfranka as plf
+    try:
+        import pylibfranka as plf
 
-    robot = plf.Robot(host, plf.RealtimeConfig.kIgnore)
-    ctrl = robot.start_torque_control()
-    ctrl.readOnce()
-    zeros = [0.0] * 7
-    n = max(2, int(seconds * 1000))
-    at = np.zeros(n)
-    for k in range(n):
-        at[k] = time.perf_counter()
-        out = plf.Torques(zeros)
-        out.motion_finished = k == n - 1
-        ctrl.writeOnce(out)
-        if k < n - 1:
-            ctrl.readOnce()
+        robot = plf.Robot(host, plf.RealtimeConfig.kIgnore)
+        ctrl = robot.start_torque_control()
+        ctrl.readOnce()
+        zeros = [0.0] * 7
+        n = max(2, int(seconds * 1000))
+        at = np.zeros(n)
+        for k in range(n):
+            at[k] = time.perf_counter()
+            out = plf.Torques(zeros)
+            out.motion_finished = k == n - 1
+            ctrl.writeOnce(out)
+            if k < n - 1:
+                ctrl.readOnce()
+    except Exception as exc:
+        conn.send(("error", f"the bare loop against {host} failed: {exc}"))
+        return
     gaps = np.diff(at)
-    conn.send((n, int(np.count_nonzero(gaps > 0.002)), float(gaps.max())))
+    conn.send(("ok", (n, int(np.count_nonzero(gaps > 0.002)), float(gaps.max()))))

@@ -30,7 +30,6 @@ from skills.sim.scene import build_model, hand_payload
 from skills.transforms import make_transform
 
 NOISE_BLOCK = 1000  # ticks of sensor noise drawn at once
-PRESS_SPEED = 0.005  # [m/s] free-space speed of a press: damping along the axis = force / speed
 _MJ_STEP = loop.mj_step_function()
 
 
@@ -98,7 +97,7 @@ class MujocoRobot(ImpedanceCommands):
                 [self.model.sensor(f"joint{i + 1}_torque").adr[0] + 2 for i in range(7)], np.int64
             ),
             int(self.model.sensor("part_board_contact").adr[0]),
-            PRESS_SPEED,
+            loop.PRESS_SPEED,
             *loop.safety_params(cell),
         )
         self._loop = loop.new_state(new_terms(), new_observer())

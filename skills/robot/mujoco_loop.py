@@ -25,6 +25,7 @@ from skills.control.trajectory import sample
 from skills.control.wrench import ObserverState, observer_update, wrench_from_torques
 
 HOLD, MOVE, PRESS = 0, 1, 2  # modes
+PRESS_SPEED = 0.005  # [m/s] free-space speed of a press: damping along the axis = force / speed
 PRESS_KI = 10.0  # [1/s] integral gain of the press's force loop
 PRESS_CONTACT = 0.5  # the force loop acts once the estimate is past this share of the force
 PRESS_I_MAX = 0.4  # its correction is at most this share of the force
@@ -37,6 +38,7 @@ EVENT_REASONS = {
     LIMIT: "limit",
 }
 FORCE_LIMIT, WORKSPACE_LIMIT = 1, 2  # kinds of breach (state.breach[0])
+FORCE_GROWTH = 2.0  # [N] a command that starts past the force limit may raise it this much
 
 
 def mj_step_function():
@@ -48,10 +50,11 @@ def mj_step_function():
     return step
 
 
-def is_compiled() -> bool:
-    """Return whether numba's cache holds the loop (if not, the first tick compiles it, ~15 s)."""
+def is_compiled(real_arm: bool = False) -> bool:
+    """Return whether numba's cache holds the loop (if not, the first tick compiles it, ~15 s):
+    the simulated arm's whole loop, or (``real_arm``) the command half a real arm runs."""
     try:
-        return os.path.exists(run._cache._cache_file._index_path)
+        return os.path.exists((command if real_arm else run)._cache._cache_file._index_path)
     except AttributeError:  # another numba layout: say nothing rather than guess
         return True
 
@@ -90,7 +93,8 @@ class State(NamedTuple):
     ints: np.ndarray  # (4,) int64: mode, event, has M_prev, noise index
     # (14,) [0] t0, [1] duration; press: [2] force, [3] max travel, [4] ramp time, [5] reached
     # ratio, [6] hold time, [7] when reached, [8] force integral, [9] spiral pitch, [10] spiral
-    # speed, [11] spiral radius; [12], [13] unused
+    # speed, [11] spiral radius; every command: [12] estimated force and [13] set-point outside
+    # the workspace [m] when it started
     command: np.ndarray
     vectors: np.ndarray  # (5, 3): trajectory axis | press axis, press start, EE x, EE y
     profiles: np.ndarray  # (4, 8, 5) trajectory jerk profiles
@@ -116,8 +120,9 @@ def breach_reason(breach: np.ndarray, t: float) -> str:
         )
     side = "low" if value < limit else "high"
     return (
-        f"workspace limit: the tool point's {'xyz'[int(axis)]} reached {value:.4f} m, past "
-        f"safety.workspace.{side} ({limit:.4f} m), at t = {t:.3f} s; holding there"
+        f"workspace limit: the motion took the tool point's {'xyz'[int(axis)]} to "
+        f"{value:.4f} m, past safety.workspace.{side} ({limit:.4f} m), at t = {t:.3f} s; "
+        "holding there"
     )
 
 
@@ -312,22 +317,39 @@ def _breach(state, kind, value, limit, axis):
 
 
 @njit(cache=True)
+def outside(workspace, p):
+    """How far ``p`` is outside the workspace box [m] (0 inside), and the axis and bound of
+    the largest excess (axis -1 inside)."""
+    total, axis, bound, worst = 0.0, -1, 0.0, 0.0
+    for r in range(3):
+        excess = max(workspace[0, r] - p[r], p[r] - workspace[1, r], 0.0)
+        total += excess
+        if excess > worst:
+            worst, axis = excess, r
+            bound = workspace[0, r] if p[r] < workspace[0, r] else workspace[1, r]
+    return total, axis, bound
+
+
+@njit(cache=True)
 def _breached(params, state):
-    """Record and return whether the estimated force or the tool point is past a limit."""
+    """Record and return whether the running command has gone past a limit.
+
+    A command that started past one may go on while it does not go further: a move out of a
+    breach (a back-off) is never stopped by the breach it leaves. ``command[12]`` holds the
+    estimated force and ``command[13]`` the set-point's distance outside the workspace when
+    the command started (:meth:`ImpedanceCommands._set_limit_baseline`).
+    """
     w = state.wrench
     force = np.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
-    if force > params.force_limit:
-        _breach(state, FORCE_LIMIT, force, params.force_limit, -1)
+    allowed = max(params.force_limit, state.command[12] + FORCE_GROWTH)
+    if force > allowed:
+        _breach(state, FORCE_LIMIT, force, allowed, -1)
         return True
-    T = state.terms.T
-    for r in range(3):
-        low, high = params.workspace[0, r], params.workspace[1, r]
-        if T[r, 3] < low:
-            _breach(state, WORKSPACE_LIMIT, T[r, 3], low, r)
-            return True
-        if T[r, 3] > high:
-            _breach(state, WORKSPACE_LIMIT, T[r, 3], high, r)
-            return True
+    p = state.T_sp[:3, 3]
+    total, axis, bound = outside(params.workspace, p)
+    if total > state.command[13] + 1e-6:
+        _breach(state, WORKSPACE_LIMIT, p[axis], bound, axis)
+        return True
     return False
 
 
@@ -340,13 +362,13 @@ def command(params, state, t):
     """
     T = state.terms.T
     mode = state.ints[0]
-    if mode != HOLD and _breached(params, state):
-        _event(state, LIMIT, t, 0.0)  # hold still where the arm is, stiffness kept
-        state.T_sp[:, :] = T
-    elif mode == MOVE:
+    if mode == MOVE:
         _move_setpoint(state, t)
     elif mode == PRESS:
         _press_setpoint(params, state, t)
+    if mode != HOLD and _breached(params, state):
+        _event(state, LIMIT, t, 0.0)  # hold still where the arm is, stiffness kept
+        state.T_sp[:, :] = T
     error = np.zeros(6)
     velocity_error = np.zeros(6)
     error[:3] = T[:3, 3] - state.T_sp[:3, 3]

@@ -35,4 +35,6 @@ class SceneCamera:
         return dataclasses.replace(frame, pose_ee_in_base=pose_ee_in_base.copy(), time=time)
 
     def close(self) -> None:
-        self._scene.close()
+        if self._scene is not None:
+            self._scene.close()
+            self._scene = None
