@@ -14,9 +14,10 @@ cell's ``safety`` limits (force, workspace) are checked by the loop at every tic
 simulation, and the torque rate is limited there.
 
 Timing: franky-sim never enforces it, a real robot stops with a communication error. The loop
-watches itself: a tick more than ``late_after`` after the one before is counted late, and a gap
-of ``stall_after`` ends the session as a fault. This side watches the loop in turn: robot time
-that stops for ``stall_after`` + 1 s, or a control process that ends, is a fault too. After a
+watches itself: a tick more than ``late_after`` after the one before is counted late, and a tick
+that takes ``stall_after`` to send its command ends the session as a fault (a robot that is
+late itself is libfranka's to report: it raises). This side watches the loop in turn: robot
+time that stops for ``stall_after`` + 1 s, or a control process that ends, is a fault too. After a
 fault the running command fails with the reason, and every later command fails at once until
 :meth:`recover`.
 """
@@ -41,7 +42,7 @@ from skills.robot.commands import ImpedanceCommands
 from skills.robot.interface import Camera, MotionResult, MotionStatus, RGBDFrame, RobotState
 
 LATE_AFTER = 0.002  # [s] a tick later than this after the last one is late
-STALL_AFTER = 0.05  # [s] a gap this long ends the session (a real robot aborts at ~20 ms)
+STALL_AFTER = 0.05  # [s] a tick this long ends the session (a real robot aborts at ~20 ms)
 CONNECT_TIMEOUT = 30.0  # [s] to start the control process, connect and compile
 POLL = 0.0005  # [s] how often advance() looks at the robot's time
 GUARD_WAIT = 0.2  # [s] between looks at the control process while waiting for the lock
@@ -87,7 +88,7 @@ class FrankaRobot(ImpedanceCommands):
     Args:
         cell: the cell (controller limits, press settings, safety limits, reflexes, the part).
         host: the robot's (or franky-sim's) address.
-        stall_after: watchdog limit [s] between two ticks.
+        stall_after: watchdog limit [s] on one tick's work (state in to command out).
         late_after: a tick later than this [s] after the one before counts as late.
         camera: the eye-in-hand camera (:class:`~skills.robot.interface.Camera`), if any.
     """

@@ -284,19 +284,17 @@ def _session(plf, robot, model, params, settings, shared, lock, conn, command, n
     tau = np.zeros(7)
     zeros = [0.0] * 7
     ticks = busy = 0
-    last = sent = time.perf_counter()
+    previous = sent = time.perf_counter()
     try:
         while True:
             start = time.perf_counter()
-            gap = start - last
-            last = start
             ticks += 1
-            if ticks > 1 and gap > settings.stall_after:
-                waited = start - sent
+            took = sent - previous  # the tick before: its state in to its command out
+            if ticks > 1 and took > settings.stall_after:
                 raise _StallError(
-                    f"control loop stalled: {gap * 1000:.0f} ms between two ticks, "
-                    f"{waited * 1000:.0f} ms of it waiting for the robot's state"
+                    f"control loop stalled: a tick took {took * 1000:.0f} ms to send its command"
                 )
+            previous = start
             t = status[TIME] + dt.to_sec()
             locked = lock.acquire(False)
             busy = 0 if locked else busy + 1
