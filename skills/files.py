@@ -33,6 +33,15 @@ def write_atomic(path: Path, data: bytes | str) -> Path:
     return path
 
 
+def save_figure_atomic(fig, path: Path, dpi: int = 110) -> Path:
+    """Save a matplotlib figure as PNG, atomically (a crash leaves the old picture or none)."""
+    import io
+
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=dpi)
+    return write_atomic(path, buffer.getvalue())
+
+
 def write_json_atomic(path: Path, obj) -> Path:
     """Write ``obj`` as indented JSON, atomically."""
     return write_atomic(path, json.dumps(obj, indent=2) + "\n")

@@ -13,6 +13,7 @@ import numpy as np  # noqa: E402
 import py_trees  # noqa: E402
 
 from skills.cell import Cell  # noqa: E402
+from skills.files import save_figure_atomic  # noqa: E402
 
 STATUS_COLOURS = {
     "SUCCESS": "#7fc97f",
@@ -65,7 +66,7 @@ def plot_wrench(log_path: Path, out: Path, cell: Cell) -> Path:
         ax.grid(alpha=0.3)
     fig.suptitle(f"{cell.name}: contact wrench during the run")
     fig.tight_layout()
-    fig.savefig(out, dpi=110)
+    save_figure_atomic(fig, out)
     plt.close(fig)
     return Path(out)
 
@@ -129,7 +130,7 @@ def plot_tree(root: py_trees.behaviour.Behaviour, out: Path) -> Path:
     handles = [plt.Rectangle((0, 0), 1, 1, fc=c) for c in STATUS_COLOURS.values()]
     ax.legend(handles, STATUS_COLOURS, loc="lower right", fontsize=7, ncol=4)
     fig.tight_layout()
-    fig.savefig(out, dpi=110)
+    save_figure_atomic(fig, out)
     plt.close(fig)
     return Path(out)
 

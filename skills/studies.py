@@ -22,7 +22,7 @@ import py_trees
 from py_trees.common import Status
 
 from skills.cell import Cell
-from skills.files import write_atomic
+from skills.files import save_figure_atomic, write_atomic
 
 ABLATION_ROWS = ("no_vision", "no_rl", "random_rl", "no_investigative", "full")
 COMPARISON_ROWS = ("teach_direct", "teach_spiral", "vision_direct", "vision_spiral", "full")
@@ -317,6 +317,6 @@ def bar_chart(study: str, rows: list[dict], path: Path, title: str) -> Path:
     ax.set_title(title)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure_atomic(fig, path)
     plt.close(fig)
     return path

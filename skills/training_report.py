@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from skills.cell import Cell
+from skills.files import save_figure_atomic
 from skills.rl.qtable import save_policy
 from skills.teach import load_teach
 from skills.training import Episode, train
@@ -41,7 +42,7 @@ def plot_learning_curve(history: list[Episode], out: Path, title: str) -> Path:
     ax.legend(lines[0] + lines2[0], lines[1] + lines2[1], loc="lower right", fontsize=8)
     ax.set_title(title)
     fig.tight_layout()
-    fig.savefig(out, dpi=110)
+    save_figure_atomic(fig, out)
     plt.close(fig)
     return out
 
