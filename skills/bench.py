@@ -235,3 +235,63 @@ def _hold_on_franka(cell: Cell, host: str, seconds: float) -> dict:
         "priority": priority,
         "fault": fault,
     }
+
+
+def _rss_mb() -> float:
+    """This process's resident memory now [MB] (Linux)."""
+    import os
+
+    with open("/proc/self/statm") as f:
+        pages = int(f.read().split()[1])
+    return pages * os.sysconf("SC_PAGE_SIZE") / 1e6
+
+
+def bench_soak(cell: Cell, trials: int = 1000, tree: str = "trees/insert.yaml", progress=None):
+    """Run ``trials`` insertions one after the other in this process, as tools/run.py runs one
+    (a fresh simulated cell, the tree, a run folder with its log and plots), and return the
+    figures of ``tools/bench.py soak``.
+
+    The first and the last trial use seed 0; the others seeds 1, 2, ...: the same seed must
+    give the same result at the end of the shift as at its start. Memory is read after every
+    trial; it rises over the first ~10 (imports, compiled code, caches) and then moves up and
+    down by some 50 MB with the allocator. The growth is the median of the last 50 readings
+    less the median of readings 10-59. Run folders are removed once read, so the disk does
+    not fill.
+    """
+    import shutil
+    import tempfile
+    from pathlib import Path
+
+    from skills.insertion import run_insertion
+
+    seeds = [0, *range(1, trials - 1), 0] if trials > 1 else [0]
+    results, rss = [], []
+    wall = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="soak-") as runs:
+        for i, seed in enumerate(seeds):
+            r = run_insertion(cell, Path(tree), seed, Path(runs))
+            shutil.rmtree(r.run_dir, ignore_errors=True)
+            results.append(r)
+            rss.append(_rss_mb())
+            if progress is not None:
+                progress(
+                    i + 1, len(seeds), sum(x.success for x in results), time.perf_counter() - wall
+                )
+    first, last = results[0], results[-1]
+
+    def outcome(r):
+        return (r.success, r.seated_truth, r.inserted_depth_mm, r.steps, r.presses, r.sim_s)
+
+    early = rss[10:60] or rss
+    return {
+        "trials": len(results),
+        "success": sum(r.success for r in results),
+        "seated_truth": sum(r.seated_truth for r in results),
+        "rss_growth_mb": round(float(np.median(rss[-50:]) - np.median(early)), 1),
+        "rss_mb": round(rss[-1], 1),
+        "rss_max_mb": round(max(rss), 1),
+        "wall_s": round(time.perf_counter() - wall, 1),
+        "first_equals_last": outcome(first) == outcome(last),
+        "first": list(outcome(first)),
+        "last": list(outcome(last)),
+    }

@@ -1,7 +1,8 @@
 """Benchmarks (not tests). ``robot``: the simulated arm's 1 kHz loop and camera. ``vision``:
 the time of a PBVS locate (ORB, matching, RANSAC) on rendered frames. ``franka``: the Franka
 backend's torque loop against a robot or franky-sim at ``--host`` (rate, compute per tick,
-late ticks, hold drift)."""
+late ticks, hold drift). ``soak``: many insertions in one process (memory growth, success, the
+same seed first and last)."""
 
 from __future__ import annotations
 
@@ -12,16 +13,20 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from skills.cli import positive_float  # noqa: E402
+from skills.cli import positive_float, positive_int  # noqa: E402
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument(
         "what",
-        choices=["robot", "vision", "franka"],
+        choices=["robot", "vision", "franka", "soak"],
         help="robot: loop speed, tick time, RGB-D frame time; vision: locate time per frame; "
-        "franka: the real backend's loop timing at --host",
+        "franka: the real backend's loop timing at --host; soak: --trials insertions in one "
+        "process",
+    )
+    parser.add_argument(
+        "--trials", type=positive_int, default=1000, help="soak: insertions (default 1000)"
     )
     parser.add_argument(
         "--host",
@@ -49,6 +54,19 @@ def main(argv=None) -> int:
     note_first_compile(real_arm=args.what == "franka")
     if args.what == "vision":
         figures = bench_vision(cell)
+    elif args.what == "soak":
+        from skills.bench import bench_soak
+
+        def progress(done, total, success, wall):
+            print(
+                f"\r{done}/{total} insertions, {success} seated, {wall:.0f} s",
+                end="",
+                file=sys.stderr,
+                flush=True,
+            )
+
+        figures = bench_soak(cell, args.trials, progress=progress)
+        print(file=sys.stderr)
     elif args.what == "franka":
         from skills.errors import RobotError
 
