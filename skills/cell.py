@@ -286,6 +286,30 @@ class GraspError:
 
 
 @dataclass(frozen=True)
+class Faults:
+    """Faults injected into the simulated cell's camera (tests and drills; all off by default).
+    ``tools/run.py --fault NAME=VALUE`` sets one for a run."""
+
+    camera_dropout: float = spec(
+        "share of captures that give no frame at all", "", default=0.0, ge=0, le=1
+    )
+    camera_black: float = spec("share of frames that come out black", "", default=0.0, ge=0, le=1)
+    camera_saturated: float = spec(
+        "share of frames that come out white (saturated)", "", default=0.0, ge=0, le=1
+    )
+    depth_holes: float = spec(
+        "share of the depth image lost in holes (patches with no depth)",
+        "",
+        default=0.0,
+        ge=0,
+        le=1,
+    )
+    slot_occluded: bool = spec(
+        "something covers the slot in every frame (a cable, a hand)", default=False
+    )
+
+
+@dataclass(frozen=True)
 class Uncertainty:
     """Every source of uncertainty of the simulated cell (each drawn from a seeded rng)."""
 
@@ -315,6 +339,9 @@ class Cell:
     uncertainty: Uncertainty = spec("uncertainty model")
     home_q: tuple[float, float, float, float, float, float, float] = spec(
         "joint configuration the arm starts from", "rad"
+    )
+    faults: Faults = spec(
+        "faults injected in simulation (optional; none by default)", default=Faults()
     )
     path: str = field(default="", metadata={"internal": True})  # set by load_cell, not from YAML
 

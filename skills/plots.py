@@ -38,7 +38,7 @@ def _read_log(path: Path) -> list[dict]:
 
 def plot_wrench(log_path: Path, out: Path, cell: Cell) -> Path:
     """Plot Fz and Mx/My over time, estimated (solid) and true (dashed), presses shaded."""
-    records = _read_log(log_path)
+    records = [r for r in _read_log(log_path) if "wrench" in r]  # ticks, not the end line
     fig, axes = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
     if records:
         t = np.array([r["t"] for r in records])

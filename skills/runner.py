@@ -171,5 +171,7 @@ def run_tree(
     )
     if status == "TIMEOUT":
         message = f"stopped after {max_sim_s:.0f} s of robot time; {_failure_message(root)}"
+    if log is not None:  # the last line says how the run ended, and why
+        log.write({"t": round(robot.state().time, 4), "result": status, "message": message})
     tree.shutdown()
     return RunResult(status, message, ticks, robot.state().time - start, time.perf_counter() - wall)

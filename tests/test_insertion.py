@@ -29,7 +29,12 @@ def test_teach_then_insert(cell_name, request, tmp_path):
     assert (run / "wrench.png").exists() and (run / "tree.png").exists()
     lines = (run / "log.jsonl").read_text().splitlines()
     assert len(lines) > 100
-    assert {"t", "changed", "pose", "wrench", "truth"} <= json.loads(lines[-1]).keys()
+    assert {"t", "changed", "pose", "wrench", "truth"} <= json.loads(lines[-2]).keys()
+    assert json.loads(lines[-1]) == {
+        "t": json.loads(lines[-1])["t"],
+        "result": "SUCCESS",
+        "message": result.message,
+    }
 
 
 def test_teach_refuses_to_overwrite(ram_cell, tmp_path):

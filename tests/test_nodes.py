@@ -293,7 +293,7 @@ def test_teach_capture_refuses_a_blank_frame(ram_cell, ram_robot, monkeypatch):
     monkeypatch.setattr(ram_robot, "capture", black)
     node = make(TeachCapture, view="global", frame="{frame}")
     assert run(node, ram_robot, cell=ram_cell) is Status.FAILURE
-    assert "blank" in node.feedback_message
+    assert node.feedback_message.startswith("global: the frame is black (mean level 0)")
 
 
 def test_board_draw_stays_within_the_cell_ranges(ram_cell):

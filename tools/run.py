@@ -52,6 +52,15 @@ def _args(argv):
         "vision",
     )
     parser.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="inject a fault of the simulated camera (repeatable): camera_dropout=0.3, "
+        "camera_black=1, camera_saturated=1, depth_holes=0.5, slot_occluded=true "
+        "(docs/faults.md)",
+    )
+    parser.add_argument(
         "--motion-only",
         action="store_true",
         help="run only the tree's motion nodes (moves through free space)",
@@ -78,6 +87,15 @@ def main(argv=None) -> int:
     cell = load_cell_or_report(args.cell)
     if cell is None:
         return 2
+    if args.fault:
+        from skills.errors import SkillsError
+        from skills.sim.faults import with_faults
+
+        try:
+            cell = with_faults(cell, args.fault)
+        except SkillsError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
     if args.tree is not None and not args.tree.exists():
         print(f"error: {args.tree}: no such tree file (see trees/)", file=sys.stderr)
         return 2

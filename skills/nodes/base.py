@@ -15,6 +15,7 @@ from skills.errors import SkillsError
 from skills.robot.interface import MotionStatus
 
 Number = float | int  # ports a YAML or XML author may fill with 25 or 25.0
+CAMERA_RETRIES = 3  # unusable frames in a row a vision node waits through before it fails
 
 
 def number(description: str, default: float | None = None) -> PortInformation:
@@ -91,6 +92,18 @@ class SkillNode(BehaviourWithPorts):
         self.feedback_message = message
         self.logger.debug(f"{self.name}: {message}")
         return Status.FAILURE
+
+    def capture_frame(self):
+        """Return (frame, '') or (None, what is wrong): no frame, or one that shows nothing."""
+        from skills.errors import RobotError
+        from skills.vision.frames import frame_problem
+
+        try:
+            frame = self.robot.capture()
+        except RobotError as exc:
+            return None, str(exc)
+        problem = frame_problem(frame)
+        return (None, problem) if problem else (frame, "")
 
     def motion_done(self) -> tuple[bool, str | None]:
         """Return (finished, error) of the robot's last command; error is None on success."""

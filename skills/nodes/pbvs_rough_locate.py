@@ -7,7 +7,7 @@ from py_trees.common import Status
 from py_trees.ports import PortInformation
 
 from skills.errors import VisionError
-from skills.nodes.base import SkillNode, integer, number, running
+from skills.nodes.base import CAMERA_RETRIES, SkillNode, integer, number, running
 from skills.teach import masked_keyframe
 from skills.transforms import inverse, make_transform, rotvec, rotvec_matrix
 from skills.vision.pbvs import ee_error_from_camera, locate
@@ -59,6 +59,7 @@ class PBVSRoughLocate(SkillNode):
         self._goal = None
         self.start_deadline(self.param("timeout"))
         self._taught = masked_keyframe(self.teach.global_frame, self.teach.tool_mask)
+        self._bad_frames = 0
         r = self.cell.board.randomisation
         # What the board's randomisation allows, with a margin; beyond it a fit is not trusted.
         self._max_shift = r.xy * np.sqrt(2) + 0.03
@@ -76,7 +77,14 @@ class PBVSRoughLocate(SkillNode):
         if self.past_deadline():
             self.robot.hold()
             return self.fail(f"no convergence within {self.param('timeout')} s of robot time")
-        frame = self.robot.capture()
+        frame, problem = self.capture_frame()
+        if frame is None:
+            self._bad_frames += 1
+            if self._bad_frames >= CAMERA_RETRIES:
+                self.robot.hold()
+                return self.fail(f"camera: {problem} ({self._bad_frames} frames in a row)")
+            return running(self, f"waiting for a usable frame: {problem}")
+        self._bad_frames = 0
         try:
             found = locate(frame, self._taught, self.rng)
         except VisionError as exc:

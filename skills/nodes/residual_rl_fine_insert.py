@@ -85,6 +85,7 @@ class ResidualRLFineInsert(SkillNode):
         self._tare: list[np.ndarray] = []
         self._bias = np.zeros(6)
         self._steps = self._presses = self._vision_misses = 0
+        self._camera_problem = ""
         self._state = (0, 0, 0, 0, 0, 0)
         self._blocked = False  # the last step or press ended pushed back along the insertion axis
         self._goal = None
@@ -117,7 +118,15 @@ class ResidualRLFineInsert(SkillNode):
         the visual policy has no rotation gain (k_p of the paper). Correcting the edge's
         position lines the edge up with the opening whatever the small tilt.
         """
-        frame = self.robot.capture()
+        frame, problem = self.capture_frame()
+        if frame is None:  # no usable frame: go on from the last seen seat, as for a miss
+            self._vision_misses += 1
+            self._camera_problem = problem
+            pose = self.robot.state().pose_ee_in_base
+            E_seated = inverse(self._T_seated) @ pose
+            X = make_transform(np.eye(3), (0.0, 0.0, self.cell.part.tcp_to_edge))
+            E_edge = inverse(X) @ E_seated @ X
+            return np.concatenate([E_edge[:3, 3], rotvec(E_edge[:3, :3])])
         try:
             found = locate(frame, self._taught, self.rng)
         except VisionError:
@@ -271,7 +280,9 @@ class ResidualRLFineInsert(SkillNode):
             self.robot.hold()
             return self.fail(
                 f"not seated after {self._steps} steps (depth {depth * 1000:.1f} mm, state "
-                f"{self._state}, {self._vision_misses} frames without a fit)"
+                f"{self._state}, {self._vision_misses} frames without a fit"
+                + (f"; camera: {self._camera_problem}" if self._camera_problem else "")
+                + ")"
             )
         self._phase = "sense"
         return running(self, f"step {self._steps}: depth {depth * 1000:.1f} mm")

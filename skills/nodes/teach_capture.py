@@ -26,15 +26,10 @@ class TeachCapture(SkillNode):
         if self.now() < self._until:
             self.feedback_message = "settling"
             return Status.RUNNING
-        frame = self.robot.capture()
-        if frame.rgb.std() < 2.0:
-            return self.fail(f"{self.get_input('view')}: the frame is blank; check the camera")
+        frame, problem = self.capture_frame()
+        if frame is None:
+            return self.fail(f"{self.get_input('view')}: {problem}")
         valid = float((frame.depth > 0).mean())
-        if valid < 0.2:
-            return self.fail(
-                f"{self.get_input('view')}: only {valid:.0%} of the frame has depth; "
-                "check the camera's range and what it sees"
-            )
         self._set_output("frame", frame)
         self.feedback_message = f"{self.get_input('view')} captured ({valid:.0%} with depth)"
         return Status.SUCCESS

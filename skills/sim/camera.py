@@ -6,8 +6,10 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from skills.cell import Cell
+from skills.cell import Cell, Faults
 from skills.robot.interface import RGBDFrame
+from skills.sim.faults import apply as apply_faults
+from skills.sim.faults import slot_box
 from skills.sim.uncertainty import Realisation
 
 
@@ -76,6 +78,13 @@ class SimCamera:
     def capture(self, pose_ee_in_base: np.ndarray, time: float) -> RGBDFrame:
         """Render one frame with the cell's depth noise, dropout and range limits."""
         rgb, depth = self._render()
+        faults = self.cell.faults
+        if faults != Faults():
+            box = None
+            if faults.slot_occluded:
+                cam = self.cell.camera
+                box = slot_box(self.model, self.data, self.cam_id, self.cell, cam.width, cam.height)
+            rgb, depth = apply_faults(rgb, depth, faults, self.rng, box)
         cam, err = self.cell.camera, self.cell.uncertainty.camera
         sigma = depth_sigma(depth, cam.fx, err.depth_baseline, err.depth_subpixel)
         depth = depth + self.rng.standard_normal(depth.shape, dtype=np.float32) * sigma

@@ -1,0 +1,100 @@
+"""Faults injected in simulation: each run ends in a safe state, with a clear reason in the
+tree's result and in the last line of the run log."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from skills.errors import SkillsError
+from skills.sim.faults import with_faults
+
+TREE = Path(__file__).resolve().parents[1] / "trees" / "insert.yaml"
+
+
+def _run(cell, faults, tmp_path, seed=0):
+    from skills.insertion import run_insertion
+
+    result = run_insertion(with_faults(cell, faults), TREE, seed, tmp_path)
+    text = (Path(result.run_dir) / "log.jsonl").read_text()
+    records = [json.loads(line) for line in text.splitlines()]
+    return result, records[-1]
+
+
+@pytest.mark.parametrize(
+    ("fault", "reason"),
+    [
+        ("camera_dropout=1", "camera: the camera gave no frame (dropout) (3 frames in a row)"),
+        ("camera_black=1", "camera: the frame is black (mean level 0)"),
+        ("camera_saturated=1", "camera: the frame is white (saturated) (mean level 255)"),
+        ("depth_holes=0.9", "has depth: check the camera's range and what it sees"),
+    ],
+)
+def test_a_camera_that_shows_nothing_stops_the_rough_locate_before_any_contact(
+    ram_cell, tmp_path, fault, reason
+):
+    result, last = _run(ram_cell, [fault], tmp_path)
+    assert not result.success and not result.seated_truth
+    assert result.message.startswith("rough locate: ") and reason in result.message
+    assert result.max_contact_force_n == 0.0  # it stopped in free space, holding
+    assert last["result"] == "FAILURE" and reason in last["message"]
+
+
+def test_a_camera_that_drops_some_frames_is_waited_through(ram_cell, tmp_path):
+    result, last = _run(ram_cell, ["camera_dropout=0.3"], tmp_path)
+    assert result.success and result.seated_truth
+    assert last == {"t": last["t"], "result": "SUCCESS", "message": "insert: done"}
+
+
+def test_with_the_slot_occluded_the_robot_never_claims_a_part_it_did_not_seat(ram_cell, tmp_path):
+    # the fine insert goes on from the last fit it had (the features around the occluder)
+    result, last = _run(ram_cell, ["slot_occluded=true"], tmp_path)
+    assert result.success == result.seated_truth
+    assert last["result"] == ("SUCCESS" if result.success else "FAILURE")
+
+
+def test_the_fine_insert_without_a_camera_names_it_when_it_gives_up(ram_cell):
+    import numpy as np
+    import py_trees
+
+    from skills.nodes import ResidualRLFineInsert
+    from skills.robot.mujoco import MujocoRobot
+    from skills.runner import tick_until_done
+    from skills.teach import load_teach
+
+    cell = with_faults(ram_cell, ["camera_dropout=1"])
+    teach = load_teach(ram_cell)
+    py_trees.blackboard.Blackboard.clear()
+    node = ResidualRLFineInsert(name="fine insert")
+    node.setup_ports(port_remappings={})
+    from skills.transforms import pose_matrix
+
+    board = pose_matrix((0.0, 0.006, 0.0)) @ cell.board.pose.matrix()  # 6 mm from where taught
+    with MujocoRobot(cell, np.random.default_rng(0), board_pose=board) as robot:
+        robot.reset_to_pose(teach.T_detailed)
+        setup = {"cell": cell, "rng": np.random.default_rng(0), "teach": teach}
+        from skills.insertion import choose_policy
+
+        setup["policy"] = choose_policy(cell, None)
+        status, _ = tick_until_done(node, robot, setup, cap=60.0)
+    assert status.value == "FAILURE"
+    assert "frames without a fit; camera: the camera gave no frame (dropout))" in (
+        node.feedback_message
+    )
+
+
+@pytest.mark.parametrize(
+    ("setting", "says"),
+    [
+        ("camera_drop=1", "unknown fault 'camera_drop'; the faults: camera_dropout"),
+        ("camera_black=2", "camera_black takes a share in [0, 1]"),
+        ("camera_black=x", "camera_black takes a share in [0, 1]"),
+        ("slot_occluded=maybe", "slot_occluded takes a share in [0, 1] or true/false"),
+    ],
+)
+def test_a_bad_fault_setting_is_one_clear_error(ram_cell, setting, says):
+    with pytest.raises(SkillsError, match=None) as info:
+        with_faults(ram_cell, [setting])
+    assert says in str(info.value) and "\n" not in str(info.value)
