@@ -287,8 +287,8 @@ class GraspError:
 
 @dataclass(frozen=True)
 class Faults:
-    """Faults injected into the simulated cell's camera (tests and drills; all off by default).
-    ``tools/run.py --fault NAME=VALUE`` sets one for a run."""
+    """Faults injected into the simulated cell's camera and wrench estimate (tests and drills;
+    all off by default). ``tools/run.py --fault NAME=VALUE`` sets one for a run."""
 
     camera_dropout: float = spec(
         "share of captures that give no frame at all", "", default=0.0, ge=0, le=1
@@ -306,6 +306,20 @@ class Faults:
     )
     slot_occluded: bool = spec(
         "something covers the slot in every frame (a cable, a hand)", default=False
+    )
+    wrench_spikes: float = spec(
+        "a spike in the wrench estimate along the tool axis, 5 ms once a second",
+        "N",
+        default=0.0,
+        ge=0,
+        le=500,
+    )
+    wrench_drift: float = spec(
+        "a bias in the wrench estimate along the tool axis, growing from the start",
+        "N/s",
+        default=0.0,
+        ge=0,
+        le=50,
     )
 
 

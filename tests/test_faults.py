@@ -89,12 +89,34 @@ def test_the_fine_insert_without_a_camera_names_it_when_it_gives_up(ram_cell):
     ("setting", "says"),
     [
         ("camera_drop=1", "unknown fault 'camera_drop'; the faults: camera_dropout"),
-        ("camera_black=2", "camera_black takes a share in [0, 1]"),
-        ("camera_black=x", "camera_black takes a share in [0, 1]"),
-        ("slot_occluded=maybe", "slot_occluded takes a share in [0, 1] or true/false"),
+        ("camera_black=2", "camera_black takes a number in [0, 1]"),
+        ("camera_black=x", "camera_black takes a number in [0, 1]"),
+        ("wrench_drift=-1", "wrench_drift takes a number in [0, 50] N/s"),
+        ("slot_occluded=maybe", "slot_occluded takes true or false"),
     ],
 )
 def test_a_bad_fault_setting_is_one_clear_error(ram_cell, setting, says):
     with pytest.raises(SkillsError, match=None) as info:
         with_faults(ram_cell, [setting])
     assert says in str(info.value) and "\n" not in str(info.value)
+
+
+def test_a_spike_in_the_wrench_estimate_stops_the_motion_like_a_collision(ram_cell, tmp_path):
+    result, last = _run(ram_cell, ["wrench_spikes=100"], tmp_path)
+    reason = "force limit: the estimated contact force reached 100"
+    assert not result.success and reason in result.message
+    assert result.max_contact_force_n == 0.0  # nothing was touched: the arm held in free space
+    assert last["result"] == "FAILURE" and reason in last["message"]
+
+
+def test_a_drifting_force_bias_is_caught_before_the_part_touches_anything(ram_cell, tmp_path):
+    result, last = _run(ram_cell, ["wrench_drift=2"], tmp_path)
+    assert not result.success and not result.seated_truth
+    assert "with nothing touching (free space over the slot), over 15 N" in result.message
+    assert result.max_contact_force_n == 0.0
+    assert last["result"] == "FAILURE"
+
+
+def test_a_slow_drift_is_tared_away(ram_cell, tmp_path):
+    result, _ = _run(ram_cell, ["wrench_drift=0.5"], tmp_path)  # 5 N by the fine insert
+    assert result.success and result.seated_truth

@@ -56,9 +56,9 @@ def _args(argv):
         action="append",
         default=[],
         metavar="NAME=VALUE",
-        help="inject a fault of the simulated camera (repeatable): camera_dropout=0.3, "
-        "camera_black=1, camera_saturated=1, depth_holes=0.5, slot_occluded=true "
-        "(docs/faults.md)",
+        help="inject a fault in simulation (repeatable): camera_dropout=0.3, camera_black=1, "
+        "camera_saturated=1, depth_holes=0.5, slot_occluded=true, wrench_spikes=100 [N], "
+        "wrench_drift=2 [N/s] (docs/faults.md)",
     )
     parser.add_argument(
         "--motion-only",

@@ -31,6 +31,7 @@ STEP_SPEED = 0.02  # [m/s] moves in contact
 MAX_STEP = 0.004  # [m] no single step moves further (a bad fit never becomes a wild motion)
 MAX_LEAD = 0.003  # [m] the set-point never leads the measured pose by more (~9 N at 3000 N/m)
 TARE_TICKS = 5  # ticks of the free-space wrench averaged into its bias (0.1 s at 50 Hz)
+TARE_MAX_FORCE = 15.0  # [N] a free-space bias beyond this is a fault, not model error
 
 
 class Unclear(enum.Enum):
@@ -169,6 +170,14 @@ class ResidualRLFineInsert(SkillNode):
         if len(self._tare) < TARE_TICKS:
             return running(self, "measuring the wrench bias in free space")
         self._bias = np.mean(self._tare, axis=0)
+        bias = float(np.linalg.norm(self._bias[:3]))
+        if bias > TARE_MAX_FORCE:
+            self.robot.hold()
+            return self.fail(
+                f"the force estimate reads {bias:.1f} N with nothing touching (free space over "
+                f"the slot), over {TARE_MAX_FORCE:.0f} N: contact cannot be judged; check the "
+                "load in the hand (part.mass) and the robot's torque sensors"
+            )
         self._phase = "sense"
         return self._sense_and_move()
 

@@ -98,7 +98,7 @@ class MujocoRobot(ImpedanceCommands):
             ),
             int(self.model.sensor("part_board_contact").adr[0]),
             loop.PRESS_SPEED,
-            *loop.safety_params(cell),
+            *loop.safety_params(cell, faults=True),
         )
         self._loop = loop.new_state(new_terms(), new_observer())
         d = self.data

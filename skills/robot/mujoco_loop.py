@@ -38,6 +38,7 @@ EVENT_REASONS = {
     LIMIT: "limit",
 }
 FORCE_LIMIT, WORKSPACE_LIMIT = 1, 2  # kinds of breach (state.breach[0])
+SPIKE_TIME = 0.005  # [s] an injected wrench spike's length (one each second)
 FORCE_GROWTH = 2.0  # [N] a command that starts past the force limit may raise it this much
 
 
@@ -74,6 +75,7 @@ class Params(NamedTuple):
     press_speed: float  # [m/s] free-space speed of a press
     force_limit: float  # [N] estimated contact force that stops a motion
     workspace: np.ndarray  # (2, 3) [m] lowest and highest tool point, base frame
+    wrench_fault: np.ndarray  # (3,) injected: spike [N] along EE z, 5 ms each second; drift [N/s]
 
 
 class State(NamedTuple):
@@ -104,10 +106,13 @@ class State(NamedTuple):
     breach: np.ndarray  # (4,) kind, value, limit, axis of the limit that stopped a motion
 
 
-def safety_params(cell) -> tuple[float, np.ndarray]:
-    """Return the cell's (force limit, workspace box) as :class:`Params` holds them."""
+def safety_params(cell, faults: bool = False) -> tuple[float, np.ndarray, np.ndarray]:
+    """Return the cell's (force limit, workspace box, injected wrench faults) as
+    :class:`Params` holds them; ``faults`` only for the simulated arm."""
     box = cell.safety.workspace
-    return float(cell.safety.max_force), np.array([box.low, box.high], float)
+    f = cell.faults
+    wrench = np.array([f.wrench_spikes, f.wrench_drift, 0.0] if faults else [0.0, 0.0, 0.0])
+    return float(cell.safety.max_force), np.array([box.low, box.high], float), wrench
 
 
 def breach_reason(breach: np.ndarray, t: float) -> str:
@@ -305,6 +310,11 @@ def tick(params, state, q, dq, tau_joint, t):
         ct_minus_g,
     )
     state.wrench[:] = wrench_from_torques(state.terms.J, tau_ext, T[:3, :3])
+    spike, drift = params.wrench_fault[0], params.wrench_fault[1]
+    if spike != 0.0 and t % 1.0 < SPIKE_TIME:
+        state.wrench[2] -= spike  # as a push against the part
+    if drift != 0.0:
+        state.wrench[2] -= drift * t
     return command(params, state, t)
 
 

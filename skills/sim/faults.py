@@ -1,4 +1,5 @@
-"""Faults of the simulated camera, injected from the cell's ``faults:`` (or ``--fault``).
+"""Faults of the simulated camera, injected from the cell's ``faults:`` (or ``--fault``); the
+wrench faults act in the compiled loop (:mod:`skills.robot.mujoco_loop`).
 
 Each is drawn from the camera's own random stream, so a seeded run repeats its faults.
 """
@@ -34,6 +35,7 @@ def with_faults(cell: Cell, settings: list[str]) -> Cell:
             raise SkillsError(
                 f"--fault {setting}: unknown fault '{name}'; the faults: {', '.join(fields)}"
             )
+        meta = fields[name].metadata
         try:
             if fields[name].type in (bool, "bool"):
                 if text not in ("true", "false", ""):
@@ -41,13 +43,15 @@ def with_faults(cell: Cell, settings: list[str]) -> Cell:
                 value = text != "false"
             else:
                 value = float(text)
-                if not 0.0 <= value <= 1.0:
+                if not meta["ge"] <= value <= meta["le"]:
                     raise ValueError
         except ValueError:
-            raise SkillsError(
-                f"--fault {setting}: {name} takes a share in [0, 1]"
-                + (" or true/false" if fields[name].type in (bool, "bool") else "")
-            ) from None
+            if fields[name].type in (bool, "bool"):
+                allowed = "true or false"
+            else:
+                unit = f" {meta['unit']}" if meta["unit"] else ""
+                allowed = f"a number in [{meta['ge']:g}, {meta['le']:g}]{unit}"
+            raise SkillsError(f"--fault {setting}: {name} takes {allowed}") from None
         faults = dataclasses.replace(faults, **{name: value})
     return dataclasses.replace(cell, faults=faults)
 
