@@ -151,6 +151,7 @@ class Safety:
         "largest estimated contact force (magnitude) during a move or press", "N", gt=0, le=150
     )
     workspace: Workspace = spec("where the tool point may go")
+    max_speed: float = spec("largest measured tool-point speed", "m/s", gt=0, le=2)
 
 
 @dataclass(frozen=True)

@@ -297,3 +297,13 @@ def test_a_move_to_a_goal_outside_the_workspace_is_refused(ram_robot, ram_cell):
     assert result.reason.startswith("goal outside the workspace")
     ram_robot.advance(0.3)
     assert np.linalg.norm(ram_robot.state().pose_ee_in_base[:3, 3] - start[:3, 3]) < HOLD_ATOL
+
+
+def test_a_motion_faster_than_the_speed_limit_stops(ram_cell, ram_model, rng):
+    cell = _with_safety(ram_cell, max_speed=0.05)
+    with MujocoRobot(cell, rng, model=ram_model) as robot:
+        robot.move_relative(np.array([0.1, 0, 0, 0, 0, 0]), speed=0.1)
+        result = run(robot)
+        assert result.status is MotionStatus.FAILED
+        assert result.reason.startswith("speed limit: the tool point moved at 0.05")
+        assert "safety.max_speed of 0.05 m/s" in result.reason

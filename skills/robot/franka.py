@@ -310,8 +310,8 @@ class FrankaRobot(ImpedanceCommands):
         with self._guard():
             return RobotState(
                 self._now(),
-                self._shared.q.copy(),
-                self._shared.dq.copy(),
+                self._loop.q.copy(),
+                self._loop.dq.copy(),
                 self._loop.terms.T.copy(),
                 self._loop.twist.copy(),
                 self._loop.wrench.copy(),

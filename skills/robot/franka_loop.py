@@ -51,8 +51,6 @@ class Shared(NamedTuple):
 
     state: loop.State
     status: np.ndarray  # (STATUS_SIZE,) float64
-    q: np.ndarray  # (7,)
-    dq: np.ndarray  # (7,)
     fault: np.ndarray  # (FAULT_BYTES,) uint8, utf-8
     tick_us: np.ndarray  # (TICK_RING,) compute time of each tick [us], at tick % TICK_RING
     tick_at: np.ndarray  # (TICK_RING,) when each tick's state arrived (perf_counter) [s]
@@ -62,8 +60,6 @@ def _template() -> Shared:
     return Shared(
         loop.new_state(new_terms(), new_observer()),
         np.zeros(STATUS_SIZE),
-        np.zeros(7),
-        np.zeros(7),
         np.zeros(FAULT_BYTES, np.uint8),
         np.zeros(TICK_RING),
         np.zeros(TICK_RING),
@@ -242,8 +238,9 @@ def _measure(rs, shared: Shared) -> None:
     s = shared.state
     # libfranka's arrays are column-major: fill the transposed views in their own order
     s.terms.T.T.flat = rs.O_T_EE
-    shared.dq[:] = rs.dq
-    np.dot(s.terms.J, shared.dq, out=s.twist)
+    s.q[:] = rs.q
+    s.dq[:] = rs.dq
+    np.dot(s.terms.J, s.dq, out=s.twist)
     # K_F_ext_hat_K is the wrench the robot exerts on the environment (frankarobotics/libfranka
     # issue 26); the loop wants the one acting on the robot, as the simulated estimate gives.
     s.wrench[:] = rs.K_F_ext_hat_K
@@ -251,9 +248,8 @@ def _measure(rs, shared: Shared) -> None:
 
 
 def _model_terms(rs, model, shared: Shared) -> None:
-    """The robot model's Jacobian at this state (for the next tick) and the joint angles."""
+    """The robot model's Jacobian at this state, for the next tick."""
     shared.state.terms.J.T.flat = model.zero_jacobian(rs)
-    shared.q[:] = rs.q
 
 
 BUSY_LIMIT = 20  # ticks in a row without the lock (the tree's process holding it) is a fault

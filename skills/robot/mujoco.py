@@ -165,6 +165,8 @@ class MujocoRobot(ImpedanceCommands):
         s.peak_force[0] = 0.0
         s.wrench[:] = 0.0  # no estimate yet (never the last trial's)
         loop.update_model(self._params, s, self.data.qpos[:7].copy(), np.zeros(7))
+        s.q[:] = self.data.qpos[:7]
+        s.dq[:] = 0.0
         s.tau[:] = s.terms.g
         self._clear_command()
         s.T_sp[:, :] = s.terms.T

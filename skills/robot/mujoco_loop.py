@@ -37,7 +37,7 @@ EVENT_REASONS = {
     TIMEOUT: "timeout",
     LIMIT: "limit",
 }
-FORCE_LIMIT, WORKSPACE_LIMIT = 1, 2  # kinds of breach (state.breach[0])
+FORCE_LIMIT, WORKSPACE_LIMIT, SPEED_LIMIT = 1, 2, 3  # kinds of breach (state.breach[0])
 SPIKE_TIME = 0.005  # [s] an injected wrench spike's length (one each second)
 FORCE_GROWTH = 2.0  # [N] a command that starts past the force limit may raise it this much
 
@@ -76,6 +76,7 @@ class Params(NamedTuple):
     force_limit: float  # [N] estimated contact force that stops a motion
     workspace: np.ndarray  # (2, 3) [m] lowest and highest tool point, base frame
     wrench_fault: np.ndarray  # (3,) injected: spike [N] along EE z, 5 ms each second; drift [N/s]
+    max_speed: float  # [m/s] measured tool-point speed that stops a motion
 
 
 class State(NamedTuple):
@@ -96,7 +97,7 @@ class State(NamedTuple):
     # (14,) [0] t0, [1] duration; press: [2] force, [3] max travel, [4] ramp time, [5] reached
     # ratio, [6] hold time, [7] when reached, [8] force integral, [9] spiral pitch, [10] spiral
     # speed, [11] spiral radius; every command: [12] estimated force and [13] set-point outside
-    # the workspace [m] when it started
+    # the workspace [m] when it started; [14], [15] unused
     command: np.ndarray
     vectors: np.ndarray  # (5, 3): trajectory axis | press axis, press start, EE x, EE y
     profiles: np.ndarray  # (4, 8, 5) trajectory jerk profiles
@@ -104,15 +105,22 @@ class State(NamedTuple):
     event: np.ndarray  # (8,) time, travel, wrench (6) at the event
     peak_force: np.ndarray  # (1,) [N] true contact force, peak since reset
     breach: np.ndarray  # (4,) kind, value, limit, axis of the limit that stopped a motion
+    q: np.ndarray  # (7,) joint angles of this tick [rad]
+    dq: np.ndarray  # (7,) joint speeds of this tick [rad/s]
 
 
-def safety_params(cell, faults: bool = False) -> tuple[float, np.ndarray, np.ndarray]:
-    """Return the cell's (force limit, workspace box, injected wrench faults) as
+def safety_params(cell, faults: bool = False) -> tuple:
+    """Return the cell's (force limit, workspace box, injected wrench faults, speed limit) as
     :class:`Params` holds them; ``faults`` only for the simulated arm."""
     box = cell.safety.workspace
     f = cell.faults
     wrench = np.array([f.wrench_spikes, f.wrench_drift, 0.0] if faults else [0.0, 0.0, 0.0])
-    return float(cell.safety.max_force), np.array([box.low, box.high], float), wrench
+    return (
+        float(cell.safety.max_force),
+        np.array([box.low, box.high], float),
+        wrench,
+        float(cell.safety.max_speed),
+    )
 
 
 def breach_reason(breach: np.ndarray, t: float) -> str:
@@ -122,6 +130,11 @@ def breach_reason(breach: np.ndarray, t: float) -> str:
         return (
             f"force limit: the estimated contact force reached {value:.1f} N, over the cell's "
             f"safety.max_force of {limit:.0f} N, at t = {t:.3f} s; holding there"
+        )
+    if kind == SPEED_LIMIT:
+        return (
+            f"speed limit: the tool point moved at {value:.2f} m/s, over the cell's "
+            f"safety.max_speed of {limit:.2f} m/s, at t = {t:.3f} s; holding there"
         )
     side = "low" if value < limit else "high"
     return (
@@ -146,13 +159,15 @@ def new_state(terms: Terms, observer: ObserverState) -> State:
         np.zeros(6),
         np.zeros(6),
         np.zeros(4, np.int64),
-        np.zeros(14),
+        np.zeros(16),
         np.zeros((5, 3)),
         np.zeros((4, 8, 5)),
         np.eye(4),
         np.zeros(8),
         np.zeros(1),
         np.zeros(4),
+        np.zeros(7),
+        np.zeros(7),
     )
 
 
@@ -299,6 +314,8 @@ def tick(params, state, q, dq, tau_joint, t):
         t: time [s].
     """
     momentum, ct_minus_g = update_model(params, state, q, dq)
+    state.q[:] = q
+    state.dq[:] = dq
     T = state.terms.T
     tau_ext = observer_update(
         state.observer,
@@ -359,6 +376,11 @@ def _breached(params, state):
     total, axis, bound = outside(params.workspace, p)
     if total > state.command[13] + 1e-6:
         _breach(state, WORKSPACE_LIMIT, p[axis], bound, axis)
+        return True
+    v = state.twist
+    speed = np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    if speed > params.max_speed:
+        _breach(state, SPEED_LIMIT, speed, params.max_speed, -1)
         return True
     return False
 
