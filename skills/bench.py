@@ -4,6 +4,7 @@ tick time, bare physics speed of the same model, RGB-D frame time."""
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -246,7 +247,10 @@ def _rss_mb() -> float:
     return pages * os.sysconf("SC_PAGE_SIZE") / 1e6
 
 
-def bench_soak(cell: Cell, trials: int = 1000, tree: str = "trees/insert.yaml", progress=None):
+TREE = Path(__file__).resolve().parents[1] / "trees" / "insert.yaml"
+
+
+def bench_soak(cell: Cell, trials: int = 1000, tree: Path = TREE, progress=None):
     """Run ``trials`` insertions one after the other in this process, as tools/run.py runs one
     (a fresh simulated cell, the tree, a run folder with its log and plots), and return the
     figures of ``tools/bench.py soak``.
@@ -260,7 +264,6 @@ def bench_soak(cell: Cell, trials: int = 1000, tree: str = "trees/insert.yaml", 
     """
     import shutil
     import tempfile
-    from pathlib import Path
 
     from skills.insertion import run_insertion
 
@@ -287,7 +290,10 @@ def bench_soak(cell: Cell, trials: int = 1000, tree: str = "trees/insert.yaml", 
         "trials": len(results),
         "success": sum(r.success for r in results),
         "seated_truth": sum(r.seated_truth for r in results),
-        "rss_growth_mb": round(float(np.median(rss[-50:]) - np.median(early)), 1),
+        # the two windows must not overlap: below 110 trials there is no growth figure
+        "rss_growth_mb": (
+            round(float(np.median(rss[-50:]) - np.median(early)), 1) if len(rss) >= 110 else None
+        ),
         "rss_mb": round(rss[-1], 1),
         "rss_max_mb": round(max(rss), 1),
         "wall_s": round(time.perf_counter() - wall, 1),

@@ -505,6 +505,13 @@ def _check_safety(cell: Cell, src) -> None:
                     f"{[round(float(v), 3) for v in p]} m, base frame), got "
                     f"{list(getattr(box, side))}",
                 )
+    planned = cell.controller.max_velocity[0]
+    if cell.safety.max_speed <= planned:
+        raise src.error(
+            "safety.max_speed",
+            f"must be above controller.max_velocity ({planned} m/s), or every fast move stops, "
+            f"got {cell.safety.max_speed}",
+        )
     franka = cell.franka
     reflex = min(franka.collision_force[:3])
     if reflex <= cell.safety.max_force:

@@ -111,7 +111,7 @@ def run_insertion(
     run_dir = Path(runs_root) / f"{cell.name}-seed{seed}-{stamp}"
     log = JsonLog(run_dir / "log.jsonl")
     hidden = uncertainty.robot(cell, teach.robot_seed)
-    with MujocoRobot(cell, rng, board_pose=board, hidden=hidden) as robot:
+    with MujocoRobot(cell, rng, board_pose=board, hidden=hidden, faults=True) as robot:
         robot.new_pick(rng)
 
         def truth() -> dict:

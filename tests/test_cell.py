@@ -614,6 +614,12 @@ RELATION_ERRORS = [
         id="workspace-below-the-global-view",
     ),
     pytest.param(
+        "safety.max_speed",
+        lambda c: c.controller.max_velocity[0],
+        ["safety.max_speed must be above controller.max_velocity (0.15 m/s)", "got {v}"],
+        id="speed-limit-below-the-planned-speed",
+    ),
+    pytest.param(
         "franka.collision_force",
         lambda c: [10.0, *c.franka.collision_force[1:]],
         ["franka.collision_force must be above safety.max_force (60.0 N)", "got [10.0"],

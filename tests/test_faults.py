@@ -48,7 +48,22 @@ def test_a_camera_that_drops_some_frames_is_waited_through(ram_cell, tmp_path):
     assert last == {"t": last["t"], "result": "SUCCESS", "message": "insert: done"}
 
 
-def test_with_the_slot_occluded_the_robot_never_claims_a_part_it_did_not_seat(ram_cell, tmp_path):
+def test_with_the_slot_occluded_the_robot_never_claims_a_part_it_did_not_seat(
+    ram_cell, ram_model, tmp_path
+):
+    import numpy as np
+
+    from skills.robot.mujoco import MujocoRobot
+    from skills.sim.faults import OCCLUDER_DEPTH
+    from skills.teach import load_teach
+
+    cell = with_faults(ram_cell, ["slot_occluded=true"])
+    with MujocoRobot(cell, np.random.default_rng(0), model=ram_model, faults=True) as robot:
+        robot.reset_to_pose(load_teach(ram_cell).T_detailed)
+        frame = robot.capture()
+    covered = np.all(frame.rgb == (90, 90, 90), axis=2)
+    assert covered.mean() > 0.2  # the patch is there, over the slot at the detailed view
+    assert np.median(frame.depth[covered]) == pytest.approx(OCCLUDER_DEPTH, abs=0.005)
     # the fine insert goes on from the last fit it had (the features around the occluder)
     result, last = _run(ram_cell, ["slot_occluded=true"], tmp_path)
     assert result.success == result.seated_truth
@@ -72,7 +87,7 @@ def test_the_fine_insert_without_a_camera_names_it_when_it_gives_up(ram_cell):
     from skills.transforms import pose_matrix
 
     board = pose_matrix((0.0, 0.006, 0.0)) @ cell.board.pose.matrix()  # 6 mm from where taught
-    with MujocoRobot(cell, np.random.default_rng(0), board_pose=board) as robot:
+    with MujocoRobot(cell, np.random.default_rng(0), board_pose=board, faults=True) as robot:
         robot.reset_to_pose(teach.T_detailed)
         setup = {"cell": cell, "rng": np.random.default_rng(0), "teach": teach}
         from skills.insertion import choose_policy

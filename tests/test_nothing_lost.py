@@ -56,8 +56,8 @@ def test_training_killed_with_sigkill_resumes_to_the_uninterrupted_policy(ram_ce
 
     _wait_for(first_checkpoint, 120.0, proc)
     os.killpg(proc.pid, signal.SIGKILL)
-    proc.wait(10.0)
-    assert not out.exists()  # killed before it finished
+    assert proc.wait(10.0) == -signal.SIGKILL  # killed, not finished
+    assert not out.exists()
     assert first_checkpoint()  # the checkpoint is whole, not half-written
     resumed = _start(args)
     assert resumed.wait(300.0) == 0
@@ -86,8 +86,9 @@ def test_a_run_log_is_readable_up_to_the_moment_its_run_was_killed(tmp_path):
 
     _wait_for(enough, 120.0, proc)
     os.killpg(proc.pid, signal.SIGKILL)
-    proc.wait(10.0)
+    assert proc.wait(10.0) == -signal.SIGKILL  # killed, not finished
     text = logged()[0].read_text()
+    assert '"result"' not in text  # it never got to its end
     lines = text.split("\n")
     complete = lines[:-1]  # the last piece is empty, or a line cut short by the kill
     assert len(complete) >= 100

@@ -300,7 +300,7 @@ def test_a_move_to_a_goal_outside_the_workspace_is_refused(ram_robot, ram_cell):
 
 
 def test_a_motion_faster_than_the_speed_limit_stops(ram_cell, ram_model, rng):
-    cell = _with_safety(ram_cell, max_speed=0.05)
+    cell = _with_safety(ram_cell, max_speed=0.05)  # (a file would be refused: moves plan 0.15)
     with MujocoRobot(cell, rng, model=ram_model) as robot:
         robot.move_relative(np.array([0.1, 0, 0, 0, 0, 0]), speed=0.1)
         result = run(robot)

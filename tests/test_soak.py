@@ -12,4 +12,5 @@ def test_a_short_soak_repeats_its_first_trial_last_and_reads_memory(ram_cell):
     assert figures["first_equals_last"] is True  # seed 0 at the start and at the end
     assert figures["first"] == figures["last"]
     assert figures["success"] == 3  # seeds 0, 1, 0 all seat on the RAM cell
-    assert figures["rss_mb"] > 100 and figures["rss_max_mb"] >= figures["rss_mb"]
+    assert figures["rss_mb"] > 100
+    assert figures["rss_growth_mb"] is None  # 3 trials cannot show a growth

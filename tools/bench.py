@@ -65,7 +65,13 @@ def main(argv=None) -> int:
                 flush=True,
             )
 
-        figures = bench_soak(cell, args.trials, progress=progress)
+        from skills.errors import SkillsError
+
+        try:
+            figures = bench_soak(cell, args.trials, progress=progress)
+        except SkillsError as exc:  # no teach data or policy for the cell
+            print(f"\nerror: {exc}", file=sys.stderr)
+            return 2
         print(file=sys.stderr)
     elif args.what == "franka":
         from skills.errors import RobotError

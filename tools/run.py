@@ -77,6 +77,8 @@ def _args(argv):
         parser.error("--demo runs in simulation only")
     if args.host and args.robot != "franka":
         parser.error("--host is for --robot franka")
+    if args.fault and (args.robot == "franka" or args.demo):
+        parser.error("--fault injects faults in a simulated run of a tree only")
     return args
 
 

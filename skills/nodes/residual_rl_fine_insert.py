@@ -123,20 +123,18 @@ class ResidualRLFineInsert(SkillNode):
         if frame is None:  # no usable frame: go on from the last seen seat, as for a miss
             self._vision_misses += 1
             self._camera_problem = problem
-            pose = self.robot.state().pose_ee_in_base
-            E_seated = inverse(self._T_seated) @ pose
-            X = make_transform(np.eye(3), (0.0, 0.0, self.cell.part.tcp_to_edge))
-            E_edge = inverse(X) @ E_seated @ X
-            return np.concatenate([E_edge[:3, 3], rotvec(E_edge[:3, :3])])
-        try:
-            found = locate(frame, self._taught, self.rng)
-        except VisionError:
-            self._vision_misses += 1
-            E_seated = inverse(self._T_seated) @ frame.pose_ee_in_base
+            E_seated = inverse(self._T_seated) @ self.robot.state().pose_ee_in_base
         else:
-            E = ee_error_from_camera(found.T_cstar_c, frame.T_cam_ee)
-            E_seated = inverse(self.teach.d_x_s) @ E
-            self._T_seated = frame.pose_ee_in_base @ inverse(E_seated)
+            self._camera_problem = ""  # a usable frame: the camera is fine again
+            try:
+                found = locate(frame, self._taught, self.rng)
+            except VisionError:
+                self._vision_misses += 1
+                E_seated = inverse(self._T_seated) @ frame.pose_ee_in_base
+            else:
+                E = ee_error_from_camera(found.T_cstar_c, frame.T_cam_ee)
+                E_seated = inverse(self.teach.d_x_s) @ E
+                self._T_seated = frame.pose_ee_in_base @ inverse(E_seated)
         X = make_transform(np.eye(3), (0.0, 0.0, self.cell.part.tcp_to_edge))
         E_edge = inverse(X) @ E_seated @ X
         return np.concatenate([E_edge[:3, 3], rotvec(E_edge[:3, :3])])

@@ -68,7 +68,7 @@ class ImpedanceCommands:
         s.ff[:] = 0.0
 
     def _set_limit_baseline(self) -> None:
-        """Record where the command starts from, for the loop's limits (``command[12:14]``):
+        """Record where the command starts from, for the loop's limits (``command[12:15]``):
         a command that starts past a limit may go on while it does not go further."""
         s = self._loop
         box = self.cell.safety.workspace
@@ -78,6 +78,7 @@ class ImpedanceCommands:
         s.command[13] = float(
             np.maximum(np.maximum(np.subtract(box.low, p), p - box.high), 0).sum()
         )
+        s.command[14] = float(np.linalg.norm(s.twist[:3]))
 
     def _start(self, kind: str) -> None:
         self._clear_command()

@@ -70,6 +70,7 @@ class MujocoRobot(ImpedanceCommands):
         board_pose: np.ndarray | None = None,
         q0=None,
         hidden: uncertainty.Realisation | None = None,
+        faults: bool = False,
     ):
         self.cell = cell
         self.rng = rng
@@ -98,7 +99,7 @@ class MujocoRobot(ImpedanceCommands):
             ),
             int(self.model.sensor("part_board_contact").adr[0]),
             loop.PRESS_SPEED,
-            *loop.safety_params(cell, faults=True),
+            *loop.safety_params(cell, faults=faults),
         )
         self._loop = loop.new_state(new_terms(), new_observer())
         d = self.data
@@ -122,7 +123,7 @@ class MujocoRobot(ImpedanceCommands):
         )
         self._part_body = self.model.body("part").id
         self._part_pos0 = self.model.body_pos[self._part_body].copy()
-        self.camera = SimCamera(self.model, self.data, cell, rng, self.hidden)
+        self.camera = SimCamera(self.model, self.data, cell, rng, self.hidden, faults)
         self.set_board_pose(board_pose if board_pose is not None else cell.board.pose.matrix())
         self.reset(q0 if q0 is not None else np.array(cell.home_q))
 

@@ -39,6 +39,7 @@ EVENT_REASONS = {
 }
 FORCE_LIMIT, WORKSPACE_LIMIT, SPEED_LIMIT = 1, 2, 3  # kinds of breach (state.breach[0])
 SPIKE_TIME = 0.005  # [s] an injected wrench spike's length (one each second)
+SPEED_GROWTH = 0.05  # [m/s] a command that starts past the speed limit may raise it this much
 FORCE_GROWTH = 2.0  # [N] a command that starts past the force limit may raise it this much
 
 
@@ -96,8 +97,8 @@ class State(NamedTuple):
     ints: np.ndarray  # (4,) int64: mode, event, has M_prev, noise index
     # (14,) [0] t0, [1] duration; press: [2] force, [3] max travel, [4] ramp time, [5] reached
     # ratio, [6] hold time, [7] when reached, [8] force integral, [9] spiral pitch, [10] spiral
-    # speed, [11] spiral radius; every command: [12] estimated force and [13] set-point outside
-    # the workspace [m] when it started; [14], [15] unused
+    # speed, [11] spiral radius; every command: [12] estimated force, [13] set-point outside
+    # the workspace [m] and [14] tool-point speed [m/s] when it started; [15] unused
     command: np.ndarray
     vectors: np.ndarray  # (5, 3): trajectory axis | press axis, press start, EE x, EE y
     profiles: np.ndarray  # (4, 8, 5) trajectory jerk profiles
@@ -379,8 +380,9 @@ def _breached(params, state):
         return True
     v = state.twist
     speed = np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-    if speed > params.max_speed:
-        _breach(state, SPEED_LIMIT, speed, params.max_speed, -1)
+    allowed = max(params.max_speed, state.command[14] + SPEED_GROWTH)
+    if speed > allowed:
+        _breach(state, SPEED_LIMIT, speed, allowed, -1)
         return True
     return False
 

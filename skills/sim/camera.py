@@ -12,6 +12,8 @@ from skills.sim.faults import apply as apply_faults
 from skills.sim.faults import slot_box
 from skills.sim.uncertainty import Realisation
 
+FAULT_SEED = 20261215  # the injected faults' own random stream
+
 
 def intrinsics(cell: Cell) -> np.ndarray:
     """Return the calibrated 3x3 intrinsics of the cell's camera."""
@@ -40,8 +42,13 @@ class SimCamera:
         cell: Cell,
         rng: np.random.Generator,
         hidden: Realisation,
+        faults: bool = False,
     ):
         self.model, self.data, self.cell, self.rng = model, data, cell, rng
+        # the cell's faults, if this camera is to have them, from a stream of their own: a
+        # run with a fault draws everything else as the same run without it
+        self._faults = cell.faults if faults and cell.faults != Faults() else None
+        self._fault_rng = np.random.default_rng(FAULT_SEED)
         self.cam_id = model.camera("wrist").id
         self.K = intrinsics(cell)
         self.T_cam_ee = cell.camera.mount.matrix()
@@ -78,13 +85,13 @@ class SimCamera:
     def capture(self, pose_ee_in_base: np.ndarray, time: float) -> RGBDFrame:
         """Render one frame with the cell's depth noise, dropout and range limits."""
         rgb, depth = self._render()
-        faults = self.cell.faults
-        if faults != Faults():
+        faults = self._faults
+        if faults is not None:
             box = None
             if faults.slot_occluded:
                 cam = self.cell.camera
                 box = slot_box(self.model, self.data, self.cam_id, self.cell, cam.width, cam.height)
-            rgb, depth = apply_faults(rgb, depth, faults, self.rng, box)
+            rgb, depth = apply_faults(rgb, depth, faults, self._fault_rng, box)
         cam, err = self.cell.camera, self.cell.uncertainty.camera
         sigma = depth_sigma(depth, cam.fx, err.depth_baseline, err.depth_subpixel)
         depth = depth + self.rng.standard_normal(depth.shape, dtype=np.float32) * sigma

@@ -1,7 +1,10 @@
 """Faults of the simulated camera, injected from the cell's ``faults:`` (or ``--fault``); the
 wrench faults act in the compiled loop (:mod:`skills.robot.mujoco_loop`).
 
-Each is drawn from the camera's own random stream, so a seeded run repeats its faults.
+Only a run of ``tools/run.py`` (``run_insertion``) injects them: teaching, training, the
+studies and the benchmarks never do, whatever the cell says. They are drawn from a random
+stream of their own, so a seeded run repeats its faults and draws everything else as it would
+without them.
 """
 
 from __future__ import annotations
