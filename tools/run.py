@@ -109,14 +109,22 @@ def main(argv=None) -> int:
     return _tree(cell, args)
 
 
-def _franka(cell, args) -> int:
+def _shower(args):
+    """What draws the tree as it ticks (nothing with --quiet)."""
     from skills.display import tree_text
-    from skills.errors import SkillsError
-    from skills.hardware import run_on_franka
 
     def show(root):
         if not args.quiet:
             print(tree_text(root) + "\n", flush=True)
+
+    return show
+
+
+def _franka(cell, args) -> int:
+    from skills.errors import SkillsError
+    from skills.hardware import run_on_franka
+
+    show = _shower(args)
 
     try:
         result = run_on_franka(
@@ -152,13 +160,10 @@ def _franka(cell, args) -> int:
 
 
 def _tree(cell, args) -> int:
-    from skills.display import tree_text
     from skills.errors import SkillsError
     from skills.insertion import run_insertion
 
-    def show(root):
-        if not args.quiet:
-            print(tree_text(root) + "\n", flush=True)
+    show = _shower(args)
 
     try:
         result = run_insertion(
