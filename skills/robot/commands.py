@@ -71,13 +71,11 @@ class ImpedanceCommands:
         """Record where the command starts from, for the loop's limits (``command[12:15]``):
         a command that starts past a limit may go on while it does not go further."""
         s = self._loop
-        box = self.cell.safety.workspace
-        p = s.T_sp[:3, 3]
+        box = np.array([self.cell.safety.workspace.low, self.cell.safety.workspace.high])
         s.command[12] = float(np.linalg.norm(s.wrench[:3]))
-        # as loop.outside, in numpy: this runs while the loop waits for the guard
-        s.command[13] = float(
-            np.maximum(np.maximum(np.subtract(box.low, p), p - box.high), 0).sum()
-        )
+        # the loop's own function, uncompiled: a first call would compile it while the loop
+        # waits for the guard
+        s.command[13] = loop.outside.py_func(box, s.T_sp[:3, 3])[0]
         s.command[14] = float(np.linalg.norm(s.twist[:3]))
 
     def _start(self, kind: str) -> None:

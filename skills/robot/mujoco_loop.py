@@ -358,17 +358,22 @@ def outside(workspace, p):
     return total, axis, bound
 
 
+@njit(cache=True, inline="always")
+def _norm3(v):
+    """Length of a vector's first three components (a wrench's force, a twist's velocity)."""
+    return np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+
+
 @njit(cache=True)
 def _breached(params, state):
     """Record and return whether the running command has gone past a limit.
 
     A command that started past one may go on while it does not go further: a move out of a
-    breach (a back-off) is never stopped by the breach it leaves. ``command[12]`` holds the
-    estimated force and ``command[13]`` the set-point's distance outside the workspace when
-    the command started (:meth:`ImpedanceCommands._set_limit_baseline`).
+    breach (a back-off) is never stopped by the breach it leaves. ``command[12:15]`` hold the
+    estimated force, the set-point's distance outside the workspace and the tool point's speed
+    when the command started (:meth:`ImpedanceCommands._set_limit_baseline`).
     """
-    w = state.wrench
-    force = np.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+    force = _norm3(state.wrench)
     allowed = max(params.force_limit, state.command[12] + FORCE_GROWTH)
     if force > allowed:
         _breach(state, FORCE_LIMIT, force, allowed, -1)
@@ -378,8 +383,7 @@ def _breached(params, state):
     if total > state.command[13] + 1e-6:
         _breach(state, WORKSPACE_LIMIT, p[axis], bound, axis)
         return True
-    v = state.twist
-    speed = np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    speed = _norm3(state.twist)
     allowed = max(params.max_speed, state.command[14] + SPEED_GROWTH)
     if speed > allowed:
         _breach(state, SPEED_LIMIT, speed, allowed, -1)
