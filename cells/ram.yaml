@@ -75,6 +75,7 @@ safety:
     low: [0.25, -0.35, 0.065]
     high: [0.80, 0.40, 0.65]
   max_speed: 0.5          # m/s, measured; moves are planned at 0.15 at most: a runaway arm
+  joint_margin: 0.02     # rad, inside either end of each joint's range (the FR3's)
 
 franka:                   # a real arm's own reflexes (libfranka setCollisionBehavior)
   contact_torque: [20.0, 20.0, 18.0, 18.0, 16.0, 14.0, 12.0]      # Nm, joints 1-7

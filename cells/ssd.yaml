@@ -9,7 +9,7 @@ part:
   thickness: 0.0008       # m, PCB 0.8 mm
   height: 0.080           # m, module length (along the insertion axis)
   mass: 0.008             # kg
-  notch_offset: 0.006125  # m, M-key notch centre from the module centreline
+  notch_offset: -0.006125 # m, M-key notch centre from the module centreline
   notch_width: 0.0012     # m
   notch_depth: 0.0035     # m
   tcp_to_edge: 0.068      # m, the hand holds the last 12 mm of the module
@@ -19,7 +19,7 @@ slot:
   end_clearance: 0.0006   # m
   depth: 0.0040           # m, opening to the socket's back stop
   wall_thickness: 0.0015  # m
-  key_offset: 0.006125    # m, the socket's M-key post
+  key_offset: -0.006125   # m, the socket's M-key post
   key_width: 0.0008       # m
   key_height: 0.0025      # m
   success_depth: 0.0033   # m, contact tongue mated
@@ -28,13 +28,13 @@ slot:
 board:
   size: [0.305, 0.244, 0.0016]         # m, ATX motherboard, 1.6 mm FR-4
   pose: {xyz: [0.55, 0.0, 0.05], rpy_deg: [0, 0, 45]}
-  slot_pose: {xyz: [-0.125, 0.02, 0.0040], rpy_deg: [-70, 0, 90]}
+  slot_pose: {xyz: [-0.125, 0.02, 0.0040], rpy_deg: [70, 0, -90]}
   texture: assets/motherboard.png
   randomisation: {xy: 0.05, yaw_deg: 15}
 
 taught:
-  global_view: {xyz: [0.0, 0.173, 0.42], rpy_deg: [180, 0, 90]}  # camera axis on the board centre
-  detailed_view: {xyz: [-0.1936, 0.02, 0.029], rpy_deg: [110, 0, 90]}
+  global_view: {xyz: [-0.086, -0.150, 0.42], rpy_deg: [180, 0, -120]}  # camera axis on the board centre
+  detailed_view: {xyz: [-0.1936, 0.02, 0.029], rpy_deg: [-110, 0, -90]}
   approach_height: 0.005  # m
 
 camera:
@@ -75,6 +75,7 @@ safety:
     low: [0.25, -0.35, 0.065]
     high: [0.80, 0.40, 0.65]
   max_speed: 0.5          # m/s, measured; moves are planned at 0.15 at most: a runaway arm
+  joint_margin: 0.02     # rad, inside either end of each joint's range (the FR3's)
 
 franka:                   # a real arm's own reflexes (libfranka setCollisionBehavior)
   contact_torque: [20.0, 20.0, 18.0, 18.0, 16.0, 14.0, 12.0]      # Nm, joints 1-7

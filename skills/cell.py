@@ -152,6 +152,9 @@ class Safety:
     )
     workspace: Workspace = spec("where the tool point may go")
     max_speed: float = spec("largest measured tool-point speed", "m/s", gt=0, le=2)
+    joint_margin: float = spec(
+        "how near each joint may come to either end of its range (the FR3's)", "rad", ge=0, le=0.25
+    )
 
 
 @dataclass(frozen=True)
@@ -322,6 +325,18 @@ class Faults:
         ge=0,
         le=50,
     )
+    wrong_part: bool = spec(
+        "the hand holds a part keyed for another slot: its notch is elsewhere on the edge, so "
+        "the slot's key stops it part-way in",
+        default=False,
+    )
+    jammed_part: float = spec(
+        "something in the slot (debris, a bent contact) stops the part this far in; 0: nothing",
+        "m",
+        default=0.0,
+        ge=0,
+        le=0.01,
+    )
 
 
 @dataclass(frozen=True)
@@ -470,14 +485,28 @@ def _check_relations(cell: Cell, src) -> None:
         )
     from skills.control import fr3
 
+    margin = cell.safety.joint_margin
     for i, (q, link) in enumerate(zip(cell.home_q, fr3.LINKS, strict=True)):
         lo, hi = link.joint_range
-        if not lo <= q <= hi:
+        if not lo + margin <= q <= hi - margin:
             raise src.error(
-                "home_q", f"joint {i + 1} must be within [{lo}, {hi}] rad (the FR3's), got {q}"
+                "home_q",
+                f"joint {i + 1} must be within [{lo}, {hi}] rad (the FR3's) less "
+                f"safety.joint_margin ({margin} rad), got {q}",
             )
     _check_detailed_view(cell, src)
     _check_safety(cell, src)
+    problem = jam_problem(cell)
+    if problem:
+        raise src.error("faults.jammed_part", problem)
+
+
+def jam_problem(cell: Cell) -> str:
+    """Why the ``jammed_part`` fault cannot be (past the slot's floor), or ''."""
+    jam, depth = cell.faults.jammed_part, cell.slot.depth
+    if jam >= depth:
+        return f"must be less than slot.depth ({depth} m) to be in the slot, got {jam}"
+    return ""
 
 
 def _check_safety(cell: Cell, src) -> None:

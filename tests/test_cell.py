@@ -389,6 +389,18 @@ VALUE_ERRORS = [
     pytest.param(
         "safety.workspace.low", "[0.2, 0.1]", ["safety.workspace.low must have 3 items, got 2"]
     ),
+    pytest.param(
+        "safety.joint_margin",
+        "-0.01",
+        ["safety.joint_margin must be >= 0 rad, got -0.01"],
+        id="joint-margin-negative",
+    ),
+    pytest.param(
+        "safety.joint_margin",
+        "0.5",
+        ["safety.joint_margin must be <= 0.25 rad, got 0.5"],
+        id="joint-margin-huge",
+    ),
     # missing asset
     pytest.param(
         "board.texture",
@@ -841,3 +853,16 @@ def test_home_pose_within_the_joint_limits(tmp_path: Path) -> None:
     old = text.splitlines()[line - 1]
     new = "home_q: [0.0, -3.0, 0.0, -2.2, 0.0, 1.9, 0.785]"
     expect_error(write_cell(tmp_path, text.replace(old, new)), line, "home_q joint 2 must be")
+
+
+def test_home_pose_inside_the_joint_margin(tmp_path: Path) -> None:
+    text = RAM_TEXT
+    line = next(i for i, t in enumerate(text.splitlines(), 1) if t.startswith("home_q"))
+    old = text.splitlines()[line - 1]
+    new = "home_q: [0.0, -0.3, 0.0, -2.2, 0.0, 1.9, 3.01]"  # the FR3's joint 7 ends at 3.0159
+    expect_error(
+        write_cell(tmp_path, text.replace(old, new)),
+        line,
+        "home_q joint 7 must be within [-3.0159, 3.0159] rad (the FR3's) less "
+        "safety.joint_margin (0.02 rad), got 3.01",
+    )

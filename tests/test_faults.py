@@ -4,6 +4,7 @@ tree's result and in the last line of the run log."""
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -108,6 +109,8 @@ def test_the_fine_insert_without_a_camera_names_it_when_it_gives_up(ram_cell):
         ("camera_black=x", "camera_black takes a number in [0, 1]"),
         ("wrench_drift=-1", "wrench_drift takes a number in [0, 50] N/s"),
         ("slot_occluded=maybe", "slot_occluded takes true or false"),
+        ("jammed_part=0.007", "jammed_part: must be less than slot.depth (0.006 m)"),
+        ("wrong_part=2", "wrong_part takes true or false"),
     ],
 )
 def test_a_bad_fault_setting_is_one_clear_error(ram_cell, setting, says):
@@ -135,3 +138,47 @@ def test_a_drifting_force_bias_is_caught_before_the_part_touches_anything(ram_ce
 def test_a_slow_drift_is_tared_away(ram_cell, tmp_path):
     result, _ = _run(ram_cell, ["wrench_drift=0.5"], tmp_path)  # 5 N by the fine insert
     assert result.success and result.seated_truth
+
+
+def test_the_wrong_part_and_a_jam_exist_only_in_a_faulty_model(ram_cell):
+    import numpy as np
+
+    from skills.sim.scene import build_model, slot_geoms, wrong_notch_offset
+
+    cell = with_faults(ram_cell, ["wrong_part=true", "jammed_part=0.002"])
+    assert "slot_debris" not in [g[0] for g in slot_geoms(cell)]
+    debris = [g for g in slot_geoms(cell, faults=True) if g[0] == "slot_debris"]
+    assert len(debris) == 1 and debris[0][2][2] + debris[0][1][2] == pytest.approx(-0.002)
+    # the wrong part's notch clears the key nowhere: the key stops its edge
+    wrong = wrong_notch_offset(cell)
+    play = (cell.part.notch_width + cell.slot.key_width) / 2
+    assert abs(wrong - cell.slot.key_offset) > play
+    right, faulty = build_model(cell), build_model(cell, faults=True)
+
+    def notch_start(model):  # the x where the part's right-hand edge piece begins
+        g = model.geom("part_right")
+        return g.pos[0] - g.size[0]
+
+    assert notch_start(right) == pytest.approx(cell.part.notch_offset + cell.part.notch_width / 2)
+    assert notch_start(faulty) == pytest.approx(wrong + cell.part.notch_width / 2)
+    assert np.isclose(right.nbody, faulty.nbody)
+
+
+@pytest.mark.parametrize(
+    ("fault", "stops_at"),
+    [
+        ("wrong_part=true", 0.003),  # the RAM slot's key: 6 mm deep less its 3 mm height
+        ("jammed_part=0.002", 0.002),
+    ],
+)
+def test_a_part_that_cannot_go_in_ends_held_with_the_reason(ram_cell, tmp_path, fault, stops_at):
+    result, last = _run(ram_cell, [fault], tmp_path)
+    assert not result.success and not result.seated_truth
+    assert result.inserted_depth_mm == pytest.approx(stops_at * 1000, abs=0.2)
+    said = re.search(
+        r"the part stops ([0-9.]+) mm in, short of the seat \(5\.0 mm\)", result.message
+    )
+    assert said and float(said[1]) == pytest.approx(stops_at * 1000, abs=0.2)  # the robot's view
+    assert "Check that it is the right part for this slot (its key)" in result.message
+    assert result.max_contact_force_n < ram_cell.safety.max_force  # pushed at 25 N, no harder
+    assert last["result"] == "FAILURE" and said[0] in last["message"]

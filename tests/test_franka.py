@@ -92,6 +92,23 @@ def test_a_press_out_of_the_workspace_stops_and_holds(franky, ram_cell):
         assert robot.state().pose_ee_in_base[2, 3] > 0.523
 
 
+def test_a_joint_driven_to_its_margin_stops_and_holds(franky, ram_cell):
+    from skills.robot.franka import FrankaRobot
+
+    with FrankaRobot(ram_cell, franky.host) as robot:
+        robot.advance(0.2)
+        q7 = robot.state().q[6]
+        turn = 3.0159 - q7 + 0.1  # the tool about its own axis: joint 7 past its end
+        robot.move_relative(np.array([0, 0, 0, 0, 0, turn]), speed=0.1)
+        result = _wait(robot)
+        assert result.status is MotionStatus.FAILED
+        assert result.reason.startswith("joint limit: joint 7 reached 2.99")
+        held = robot.state().q[6]
+        robot.advance(0.5)
+        assert abs(robot.state().q[6] - held) < 0.01
+        assert not robot.fault
+
+
 def test_a_stalled_loop_is_a_fault_with_its_reason_and_recover_restarts(franky, ram_cell):
     from skills.robot.franka import FrankaRobot
 

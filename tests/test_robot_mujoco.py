@@ -153,11 +153,16 @@ def test_misaligned_part_jams(ram_cell, ram_model, rng, dx, dy, tilt_deg):
 
 @pytest.mark.parametrize(
     "cell_name, dx, dy",
-    [("ram", 0.0, -0.0003), ("ssd", 0.00025, 0.0), ("ssd", -0.00025, 0.0)],
-    ids=["ram-0.3mm-across", "ssd-0.25mm-along", "ssd--0.25mm-along"],
+    [("ram", 0.0, -0.0003), ("ssd", 0.00023, 0.0), ("ssd", -0.00023, 0.0)],
+    ids=["ram-0.3mm-across", "ssd-0.23mm-along", "ssd--0.23mm-along"],
 )
 def test_the_lead_in_guides_a_part_a_little_off(request, rng, cell_name, dx, dy):
-    """Past the clearance (RAM, across) or the key's play (SSD, along), within the chamfers."""
+    """Past the clearance (RAM, across) or the key's play (SSD, along), within the chamfers.
+
+    The SSD's key has 0.2 mm of play each way and its socket's ends 0.3 mm, without a lead-in:
+    at 0.23 mm along, the key's ridge does the guiding, while a part 0.25 mm off can catch an
+    end wall's corner with a 0.03 deg tilt of the hand (it does in one of the two poses the
+    SSD cell has had)."""
     cell = request.getfixturevalue(f"{cell_name}_cell")
     assert cell.slot.lead_in > 0
     past_play = abs(dy) > cell.slot.clearance / 2  # across: on the chamfer
@@ -172,7 +177,8 @@ def test_without_the_lead_in_the_key_stops_the_same_part(ssd_cell, rng):
     import dataclasses
 
     square = dataclasses.replace(ssd_cell, slot=dataclasses.replace(ssd_cell.slot, lead_in=0.0))
-    truth = descend(square, build_model(ideal(square)), rng, 0.00025, 0.0)
+    # the part of the test above that the lead-in guides, now held on the key's square top
+    truth = descend(square, build_model(ideal(square)), rng, -0.00023, 0.0)
     assert not truth.seated(square)
 
 
@@ -307,3 +313,20 @@ def test_a_motion_faster_than_the_speed_limit_stops(ram_cell, ram_model, rng):
         assert result.status is MotionStatus.FAILED
         assert result.reason.startswith("speed limit: the tool point moved at 0.05")
         assert "safety.max_speed of 0.05 m/s" in result.reason
+
+
+def test_a_joint_driven_to_its_margin_stops_and_a_move_back_runs(ram_cell, ram_model, rng):
+    # Turning the tool about its own axis turns joint 7 alone (from 0.785 rad at home).
+    with MujocoRobot(ram_cell, rng, model=ram_model) as robot:
+        robot.advance(0.2)
+        robot.move_relative(np.array([0, 0, 0, 0, 0, 2.4]), speed=0.1)
+        result = run(robot)
+        assert result.status is MotionStatus.FAILED
+        assert result.reason.startswith("joint limit: joint 7 reached 2.99")
+        assert "safety.joint_margin inside its upper end (2.996 rad)" in result.reason
+        q7 = robot.state().q[6]
+        robot.advance(0.5)
+        assert abs(robot.state().q[6] - q7) < 0.01  # holding there
+        robot.move_relative(np.array([0, 0, 0, 0, 0, -0.5]), speed=0.1)  # back, away from it
+        assert run(robot).reason == "reached"
+        assert robot.state().q[6] < q7 - 0.45

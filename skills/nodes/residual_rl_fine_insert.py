@@ -32,6 +32,11 @@ MAX_STEP = 0.004  # [m] no single step moves further (a bad fit never becomes a 
 MAX_LEAD = 0.003  # [m] the set-point never leads the measured pose by more (~9 N at 3000 N/m)
 TARE_TICKS = 5  # ticks of the free-space wrench averaged into its bias (0.1 s at 50 Hz)
 TARE_MAX_FORCE = 15.0  # [N] a free-space bias beyond this is a fault, not model error
+# A part blocked this many times at one depth inside the slot is stopped by something there
+# (the wrong part's key, a jam), which no lateral step can cure: the failure says so.
+STUCK_BLOCKS = 3
+STUCK_SPREAD = 0.0002  # [m] the blocked depths lie within this of each other
+STUCK_MIN_DEPTH = 0.0005  # [m] past the opening: in the slot, not on its edge
 
 
 class Unclear(enum.Enum):
@@ -89,6 +94,7 @@ class ResidualRLFineInsert(SkillNode):
         self._camera_problem = ""
         self._state = (0, 0, 0, 0, 0, 0)
         self._blocked = False  # the last step or press ended pushed back along the insertion axis
+        self._blocked_depths: list[float] = []  # the depth of each step or press that did
         self._goal = None
         self._pending = None  # (state, action) waiting for its reward
         self._return = 0.0
@@ -228,6 +234,20 @@ class ResidualRLFineInsert(SkillNode):
         self._goal = goal
         return goal
 
+    def _stuck_note(self) -> str:
+        """Say so if the part was stopped again and again at one depth inside the slot."""
+        last = self._blocked_depths[-STUCK_BLOCKS:]
+        if len(last) < STUCK_BLOCKS or min(last) < STUCK_MIN_DEPTH:
+            return ""
+        if max(last) - min(last) > STUCK_SPREAD:
+            return ""
+        return (
+            f"; the part stops {np.mean(last) * 1000:.1f} mm in, short of the seat "
+            f"({self.cell.slot.success_depth * 1000:.1f} mm), at each of the last "
+            f"{STUCK_BLOCKS} pushes: something in the slot stops it. Check that it is the "
+            "right part for this slot (its key) and that nothing jams the slot"
+        )
+
     def _alpha(self, s_v: np.ndarray) -> float:
         """The residual's weight: fixed, or (the paper's suggestion) scheduled on the visual
         error: ``alpha_far`` (more vision) far from the slot, ``alpha`` (more RL) at it."""
@@ -273,6 +293,8 @@ class ResidualRLFineInsert(SkillNode):
         depth = self._depth()
         pose = self.robot.state().pose_ee_in_base
         seated = self._blocked and seated_pose(self.cell, self._T_seated, pose)
+        if self._blocked:
+            self._blocked_depths.append(depth)
         self._blocked = False
         self._write(seated)
         if seated:
@@ -290,6 +312,7 @@ class ResidualRLFineInsert(SkillNode):
                 f"{self._state}, {self._vision_misses} frames without a fit"
                 + (f"; camera: {self._camera_problem}" if self._camera_problem else "")
                 + ")"
+                + self._stuck_note()
             )
         self._phase = "sense"
         return running(self, f"step {self._steps}: depth {depth * 1000:.1f} mm")

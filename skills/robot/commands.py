@@ -68,7 +68,7 @@ class ImpedanceCommands:
         s.ff[:] = 0.0
 
     def _set_limit_baseline(self) -> None:
-        """Record where the command starts from, for the loop's limits (``command[12:15]``):
+        """Record where the command starts from, for the loop's limits (``command[12:16]``):
         a command that starts past a limit may go on while it does not go further."""
         s = self._loop
         box = np.array([self.cell.safety.workspace.low, self.cell.safety.workspace.high])
@@ -77,6 +77,8 @@ class ImpedanceCommands:
         # waits for the guard
         s.command[13] = loop.outside.py_func(box, s.T_sp[:3, 3])[0]
         s.command[14] = float(np.linalg.norm(s.twist[:3]))
+        margin = self.cell.safety.joint_margin
+        s.command[15] = loop.past_joint_margin.py_func(loop.JOINT_RANGE, margin, s.q)[0]
 
     def _start(self, kind: str) -> None:
         self._clear_command()

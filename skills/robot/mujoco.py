@@ -60,6 +60,8 @@ class MujocoRobot(ImpedanceCommands):
         q0: joint angles to start from; default ``cell.home_q``.
         hidden: this robot's calibration and model errors; default drawn from ``rng``. Teach
             and run on one physical robot share them (:func:`skills.sim.uncertainty.robot`).
+        faults: inject the cell's ``faults:`` (camera, wrench, the wrong part, a jam); only a
+            run of a tree asks for them (:func:`skills.insertion.run_insertion`).
     """
 
     def __init__(
@@ -74,7 +76,7 @@ class MujocoRobot(ImpedanceCommands):
     ):
         self.cell = cell
         self.rng = rng
-        self.model = copy.copy(model if model is not None else build_model(cell))
+        self.model = copy.copy(model if model is not None else build_model(cell, faults))
         self.data = mujoco.MjData(self.model)
         self.dt = self.model.opt.timestep
         self.hidden = hidden if hidden is not None else uncertainty.draw(cell, rng)

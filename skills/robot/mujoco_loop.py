@@ -19,6 +19,7 @@ import mujoco
 import numpy as np
 from numba import njit
 
+from skills.control import fr3
 from skills.control.chain import Chain, Terms, chain_terms
 from skills.control.impedance import impedance_torque, limit_torque, rotation_error
 from skills.control.trajectory import sample
@@ -37,10 +38,11 @@ EVENT_REASONS = {
     TIMEOUT: "timeout",
     LIMIT: "limit",
 }
-FORCE_LIMIT, WORKSPACE_LIMIT, SPEED_LIMIT = 1, 2, 3  # kinds of breach (state.breach[0])
+FORCE_LIMIT, WORKSPACE_LIMIT, SPEED_LIMIT, JOINT_LIMIT = 1, 2, 3, 4  # state.breach[0]
 SPIKE_TIME = 0.005  # [s] an injected wrench spike's length (one each second)
 SPEED_GROWTH = 0.05  # [m/s] a command that starts past the speed limit may raise it this much
 FORCE_GROWTH = 2.0  # [N] a command that starts past the force limit may raise it this much
+JOINT_RANGE = np.array([link.joint_range for link in fr3.LINKS], float).T.copy()  # (2, 7) [rad]
 
 
 def mj_step_function():
@@ -78,6 +80,8 @@ class Params(NamedTuple):
     workspace: np.ndarray  # (2, 3) [m] lowest and highest tool point, base frame
     wrench_fault: np.ndarray  # (3,) injected: spike [N] along EE z, 5 ms each second; drift [N/s]
     max_speed: float  # [m/s] measured tool-point speed that stops a motion
+    joint_range: np.ndarray  # (2, 7) [rad] lowest and highest angle of each joint (the FR3's)
+    joint_margin: float  # [rad] a joint this near either end stops a motion
 
 
 class State(NamedTuple):
@@ -98,7 +102,8 @@ class State(NamedTuple):
     # (14,) [0] t0, [1] duration; press: [2] force, [3] max travel, [4] ramp time, [5] reached
     # ratio, [6] hold time, [7] when reached, [8] force integral, [9] spiral pitch, [10] spiral
     # speed, [11] spiral radius; every command: [12] estimated force, [13] set-point outside
-    # the workspace [m] and [14] tool-point speed [m/s] when it started; [15] unused
+    # the workspace [m], [14] tool-point speed [m/s] and [15] the deepest joint past its
+    # margin [rad] when it started
     command: np.ndarray
     vectors: np.ndarray  # (5, 3): trajectory axis | press axis, press start, EE x, EE y
     profiles: np.ndarray  # (4, 8, 5) trajectory jerk profiles
@@ -111,8 +116,9 @@ class State(NamedTuple):
 
 
 def safety_params(cell, faults: bool = False) -> tuple:
-    """Return the cell's (force limit, workspace box, injected wrench faults, speed limit) as
-    :class:`Params` holds them; ``faults`` only for the simulated arm."""
+    """Return the cell's (force limit, workspace box, injected wrench faults, speed limit,
+    joint ranges, joint margin) as :class:`Params` holds them; ``faults`` only for the
+    simulated arm."""
     box = cell.safety.workspace
     f = cell.faults
     wrench = np.array([f.wrench_spikes, f.wrench_drift, 0.0] if faults else [0.0, 0.0, 0.0])
@@ -121,6 +127,8 @@ def safety_params(cell, faults: bool = False) -> tuple:
         np.array([box.low, box.high], float),
         wrench,
         float(cell.safety.max_speed),
+        JOINT_RANGE.copy(),
+        float(cell.safety.joint_margin),
     )
 
 
@@ -136,6 +144,13 @@ def breach_reason(breach: np.ndarray, t: float) -> str:
         return (
             f"speed limit: the tool point moved at {value:.2f} m/s, over the cell's "
             f"safety.max_speed of {limit:.2f} m/s, at t = {t:.3f} s; holding there"
+        )
+    if kind == JOINT_LIMIT:
+        end = "lower" if value < limit else "upper"
+        return (
+            f"joint limit: joint {int(axis) + 1} reached {value:.3f} rad, past the cell's "
+            f"safety.joint_margin inside its {end} end ({limit:.3f} rad), at t = {t:.3f} s; "
+            "holding there"
         )
     side = "low" if value < limit else "high"
     return (
@@ -358,6 +373,20 @@ def outside(workspace, p):
     return total, axis, bound
 
 
+@njit(cache=True)
+def past_joint_margin(joint_range, margin, q):
+    """How far the deepest joint is past ``margin`` inside its range [rad] (0 if none), its
+    index (-1 if none) and the bound it is past."""
+    worst, joint, bound = 0.0, -1, 0.0
+    for i in range(q.shape[0]):
+        low, high = joint_range[0, i] + margin, joint_range[1, i] - margin
+        excess = max(low - q[i], q[i] - high, 0.0)
+        if excess > worst:
+            worst, joint = excess, i
+            bound = low if q[i] < low else high
+    return worst, joint, bound
+
+
 @njit(cache=True, inline="always")
 def _norm3(v):
     """Length of a vector's first three components (a wrench's force, a twist's velocity)."""
@@ -369,9 +398,10 @@ def _breached(params, state):
     """Record and return whether the running command has gone past a limit.
 
     A command that started past one may go on while it does not go further: a move out of a
-    breach (a back-off) is never stopped by the breach it leaves. ``command[12:15]`` hold the
-    estimated force, the set-point's distance outside the workspace and the tool point's speed
-    when the command started (:meth:`ImpedanceCommands._set_limit_baseline`).
+    breach (a back-off) is never stopped by the breach it leaves. ``command[12:16]`` hold the
+    estimated force, the set-point's distance outside the workspace, the tool point's speed and
+    the deepest joint past its margin when the command started
+    (:meth:`ImpedanceCommands._set_limit_baseline`).
     """
     force = _norm3(state.wrench)
     allowed = max(params.force_limit, state.command[12] + FORCE_GROWTH)
@@ -387,6 +417,10 @@ def _breached(params, state):
     allowed = max(params.max_speed, state.command[14] + SPEED_GROWTH)
     if speed > allowed:
         _breach(state, SPEED_LIMIT, speed, allowed, -1)
+        return True
+    excess, joint, bound = past_joint_margin(params.joint_range, params.joint_margin, state.q)
+    if excess > state.command[15] + 1e-4:
+        _breach(state, JOINT_LIMIT, state.q[joint], bound, joint)
         return True
     return False
 

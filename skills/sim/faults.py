@@ -13,7 +13,7 @@ import dataclasses
 
 import numpy as np
 
-from skills.cell import Cell, Faults
+from skills.cell import Cell, Faults, jam_problem
 from skills.errors import RobotError, SkillsError
 
 OCCLUDER_DEPTH = 0.15  # [m] the thing in front of the slot, from the camera
@@ -56,7 +56,11 @@ def with_faults(cell: Cell, settings: list[str]) -> Cell:
                 allowed = f"a number in [{meta['ge']:g}, {meta['le']:g}]{unit}"
             raise SkillsError(f"--fault {setting}: {name} takes {allowed}") from None
         faults = dataclasses.replace(faults, **{name: value})
-    return dataclasses.replace(cell, faults=faults)
+    cell = dataclasses.replace(cell, faults=faults)
+    problem = jam_problem(cell)
+    if problem:
+        raise SkillsError(f"--fault jammed_part: {problem}")
+    return cell
 
 
 def apply(rgb, depth, faults: Faults, rng: np.random.Generator, occluded_box=None):

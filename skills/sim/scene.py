@@ -153,8 +153,23 @@ def _add_arm(spec: mujoco.MjSpec):
     return hand
 
 
-def _add_part(spec: mujoco.MjSpec, hand, cell: Cell) -> None:
+def wrong_notch_offset(cell: Cell) -> float:
+    """Where the notch of a part keyed for another slot is (the ``wrong_part`` fault) [m]: the
+    mirror of the right one, or 3 notch widths further in if the mirror would still fit."""
+    part, slot = cell.part, cell.slot
+    play = (part.notch_width + slot.key_width) / 2
+    if abs(2 * part.notch_offset) > play:
+        return -part.notch_offset
+    return part.notch_offset + (
+        3 * part.notch_width if part.notch_offset <= 0 else -3 * part.notch_width
+    )
+
+
+def _add_part(spec: mujoco.MjSpec, hand, cell: Cell, faults: bool) -> None:
     part = cell.part
+    notch_offset = (
+        wrong_notch_offset(cell) if faults and cell.faults.wrong_part else part.notch_offset
+    )
     tcp = fr3.TCP_OFFSET
     site = hand.add_site(name="tcp", pos=[0, 0, tcp])
     site.size = [0.002, 0, 0]
@@ -181,8 +196,8 @@ def _add_part(spec: mujoco.MjSpec, hand, cell: Cell) -> None:
 
     w2, n0, n1 = (
         part.width / 2,
-        part.notch_offset - part.notch_width / 2,
-        part.notch_offset + part.notch_width / 2,
+        notch_offset - part.notch_width / 2,
+        notch_offset + part.notch_width / 2,
     )
     piece("part_upper", -w2, w2, top, upper)
     piece("part_left", -w2, n0, upper, edge)
@@ -200,9 +215,12 @@ def _add_part(spec: mujoco.MjSpec, hand, cell: Cell) -> None:
     contact.intprm = [CONTACT_DATA, CONTACT_NETFORCE, 1]
 
 
-def slot_geoms(cell: Cell) -> list[tuple[str, np.ndarray, np.ndarray, tuple[float, float]]]:
+def slot_geoms(
+    cell: Cell, faults: bool = False
+) -> list[tuple[str, np.ndarray, np.ndarray, tuple[float, float]]]:
     """Return (name, half sizes, centre, (roll, pitch)) of each slot box in the slot frame
-    [m, rad]; roll turns a box about the slot's x axis (along it), pitch about its y axis."""
+    [m, rad]; roll turns a box about the slot's x axis (along it), pitch about its y axis.
+    With ``faults``, a ``jammed_part`` fault adds the thing in the slot that stops the part."""
     part, slot = cell.part, cell.slot
     gap = part.thickness + slot.clearance
     length = part.width + slot.end_clearance
@@ -249,10 +267,15 @@ def slot_geoms(cell: Cell) -> list[tuple[str, np.ndarray, np.ndarray, tuple[floa
         boxes.append(
             ("slot_key", (kw / 2, gap / 2, kh / 2), (slot.key_offset, 0, -d + kh / 2), flat)
         )
+    jam = cell.faults.jammed_part if faults else 0.0
+    if jam > 0:
+        # a 0.5 mm bar across the whole gap, its top this far in: the part's edge lands on it
+        bar = 0.0005
+        boxes.append(("slot_debris", (length / 2, gap / 2, bar / 2), (0, 0, -jam - bar / 2), flat))
     return [(n, np.array(h, float), np.array(c_, float), r) for n, h, c_, r in boxes]
 
 
-def _add_board(spec: mujoco.MjSpec, cell: Cell) -> None:
+def _add_board(spec: mujoco.MjSpec, cell: Cell, faults: bool) -> None:
     board = cell.board
     tex = spec.add_texture(name="board_tex", type=mujoco.mjtTexture.mjTEXTURE_2D)
     tex.file = str(cell.texture_path.resolve())
@@ -276,7 +299,7 @@ def _add_board(spec: mujoco.MjSpec, cell: Cell) -> None:
     T_slot = board.slot_pose.matrix()
     q_slot = _quat(T_slot[:3, :3])
     dark = [0.12, 0.12, 0.14, 1]
-    for name, half, centre, (roll, pitch) in slot_geoms(cell):
+    for name, half, centre, (roll, pitch) in slot_geoms(cell, faults):
         pos = T_slot[:3, :3] @ centre + T_slot[:3, 3]
         R = T_slot[:3, :3] @ pose_matrix((0, 0, 0), np.degrees((roll, pitch, 0.0)))[:3, :3]
         _box(body, name, half, pos, dark, collide=BOARD_GROUP, quat=_quat(R))
@@ -305,7 +328,7 @@ def _add_camera(spec: mujoco.MjSpec, hand, cell: Cell) -> None:
     body.explicitinertial = True
 
 
-def build_spec(cell: Cell) -> mujoco.MjSpec:
+def build_spec(cell: Cell, faults: bool = False) -> mujoco.MjSpec:
     """Return the MjSpec of a cell (not yet compiled)."""
     spec = mujoco.MjSpec()
     spec.modelname = cell.name
@@ -332,15 +355,16 @@ def build_spec(cell: Cell) -> mujoco.MjSpec:
     floor.pos = [0, 0, -0.001]
     floor.contype, floor.conaffinity = 0, 0
     hand = _add_arm(spec)
-    _add_part(spec, hand, cell)
+    _add_part(spec, hand, cell, faults)
     _add_camera(spec, hand, cell)
-    _add_board(spec, cell)
+    _add_board(spec, cell, faults)
     return spec
 
 
-def build_model(cell: Cell) -> mujoco.MjModel:
-    """Compile the cell's MuJoCo model."""
-    return build_spec(cell).compile()
+def build_model(cell: Cell, faults: bool = False) -> mujoco.MjModel:
+    """Compile the cell's MuJoCo model; ``faults``: with the part and slot faults of the
+    cell's ``faults:`` (the wrong part, a jam)."""
+    return build_spec(cell, faults).compile()
 
 
 def hand_payload(model: mujoco.MjModel) -> tuple[float, np.ndarray]:
