@@ -228,8 +228,10 @@ def _progress(done: int, total: int, wall: float) -> None:
     sys.stderr.flush()
 
 
-def summarise(trials: list[Trial]) -> list[dict]:
-    """Return one row per (row, board): success count, trials, mean steps and sim time."""
+def summarise(trials: list[Trial], force_limit: float) -> list[dict]:
+    """Return one row per (row, board): success count, trials, mean steps and sim time, the
+    peak true contact force and how many trials' peak passed ``force_limit`` [N] (the cell's
+    ``safety.max_force``, which the robot checks on its estimate)."""
     out = []
     keys = list(dict.fromkeys((t.row, t.board) for t in trials))
     for row, board in keys:
@@ -243,6 +245,7 @@ def summarise(trials: list[Trial]) -> list[dict]:
             "seated_truth": sum(t.seated_truth for t in group),
             "disagree": sum(t.success != t.seated_truth for t in group),
             "max_force_n": round(max(t.max_force_n for t in group), 1),
+            "over_force_limit": sum(t.max_force_n > force_limit for t in group),
         }
         if board != "-":
             entry["board"] = board
@@ -256,27 +259,27 @@ def markdown(study: str, rows: list[dict]) -> str:
     if study == "ablation":
         lines += [
             "| row | success | paper, RAM (of 200) | mean steps | mean sim s | seated (truth) | "
-            "verdict disagrees | peak force N |",
-            "|---|---|---|---|---|---|---|---|",
+            "verdict disagrees | peak force N | over the force limit |",
+            "|---|---|---|---|---|---|---|---|---|",
         ]
         for r in rows:
             lines.append(
                 f"| {r['name']} | {r['success']}/{r['trials']} | {PAPER_ABLATION[r['name']]} | "
                 f"{r['mean_steps']} | {r['mean_sim_s']} | {r['seated_truth']} | "
-                f"{r['disagree']} | {r['max_force_n']} |"
+                f"{r['disagree']} | {r['max_force_n']} | {r['over_force_limit']} |"
             )
     else:
         lines += [
             "| row | board | success | paper, RAM | mean steps | mean sim s | seated (truth) | "
-            "verdict disagrees | peak force N |",
-            "|---|---|---|---|---|---|---|---|---|",
+            "verdict disagrees | peak force N | over the force limit |",
+            "|---|---|---|---|---|---|---|---|---|---|",
         ]
         for r in rows:
             paper = PAPER_COMPARISON[r["name"], r["board"]]
             lines.append(
                 f"| {r['name']} | {r['board']} | {r['success']}/{r['trials']} | {paper} | "
                 f"{r['mean_steps']} | {r['mean_sim_s']} | {r['seated_truth']} | "
-                f"{r['disagree']} | {r['max_force_n']} |"
+                f"{r['disagree']} | {r['max_force_n']} | {r['over_force_limit']} |"
             )
     return "\n".join(lines) + "\n"
 

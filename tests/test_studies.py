@@ -22,7 +22,7 @@ def test_trial_seeds_are_distinct_and_depend_only_on_their_coordinates():
 
 def test_ablation_runs_every_row_and_writes_its_outputs(ram_cell, tmp_path):
     trials, wall = studies.run_study("ablation", ram_cell, 1, 0, 1, policy="hand-made")
-    rows = studies.summarise(trials)
+    rows = studies.summarise(trials, ram_cell.safety.max_force)
     assert [r["name"] for r in rows] == list(studies.ABLATION_ROWS)
     assert all(r["trials"] == 1 for r in rows)
     table = studies.markdown("ablation", rows)
@@ -32,6 +32,19 @@ def test_ablation_runs_every_row_and_writes_its_outputs(ram_cell, tmp_path):
         records = list(csv.DictReader(f))
     assert len(records) == 5 and {"success", "seated_truth", "max_force_n"} <= records[0].keys()
     assert studies.bar_chart("ablation", rows, tmp_path / "c.png", "t").stat().st_size > 5000
+
+
+def test_the_summary_counts_the_trials_whose_true_force_passed_the_limit():
+    def trial(row, force):
+        return studies.Trial(row, "-", 0, "0", True, True, 3, 3, 5.0, force, "0 0 0", "")
+
+    trials = [trial("full", 59.9), trial("full", 60.1), trial("full", 75.0), trial("no_rl", 10.0)]
+    rows = studies.summarise(trials, 60.0)
+    assert [(r["name"], r["over_force_limit"], r["max_force_n"]) for r in rows] == [
+        ("full", 2, 75.0),
+        ("no_rl", 0, 10.0),
+    ]
+    assert "| 75.0 | 2 |" in studies.markdown("ablation", rows)
 
 
 def test_the_no_vision_and_no_rl_rows_turn_the_cells_schedule_off(ram_cell):

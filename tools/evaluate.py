@@ -44,7 +44,8 @@ def main(argv=None) -> int:
     trials, wall = studies.run_study(
         args.study, cell, args.trials, args.seed, args.workers, args.policy
     )
-    rows = studies.summarise(trials)
+    limit = cell.safety.max_force
+    rows = studies.summarise(trials, limit)
     stem = args.out / f"{args.study}-{cell.name}-seed{args.seed}"
     stem.parent.mkdir(parents=True, exist_ok=True)
     table = studies.markdown(args.study, rows)
@@ -55,6 +56,11 @@ def main(argv=None) -> int:
     print(
         f"{len(trials)} trials in {wall:.0f} s; table {stem}.md, trials {stem}.csv, "
         f"chart {stem}.png"
+    )
+    over = sum(r["over_force_limit"] for r in rows)
+    print(
+        f"peak true contact force over the cell's safety.max_force ({limit:g} N): "
+        + (f"{over} of {len(trials)} trials (the CSV's max_force_n)" if over else "no trial")
     )
     if args.json:
         print(json.dumps({"rows": rows, "wall_s": round(wall, 1)}))
