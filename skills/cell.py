@@ -291,8 +291,8 @@ class GraspError:
 
 @dataclass(frozen=True)
 class Faults:
-    """Faults injected into the simulated cell's camera and wrench estimate (tests and drills;
-    all off by default). ``tools/run.py --fault NAME=VALUE`` sets one for a run."""
+    """Faults injected into the simulated cell's camera, wrench estimate, part and slot (tests
+    and drills; all off by default). ``tools/run.py --fault NAME=VALUE`` sets one for a run."""
 
     camera_dropout: float = spec(
         "share of captures that give no frame at all", "", default=0.0, ge=0, le=1
@@ -502,10 +502,13 @@ def _check_relations(cell: Cell, src) -> None:
 
 
 def jam_problem(cell: Cell) -> str:
-    """Why the ``jammed_part`` fault cannot be (past the slot's floor), or ''."""
-    jam, depth = cell.faults.jammed_part, cell.slot.depth
-    if jam >= depth:
-        return f"must be less than slot.depth ({depth} m) to be in the slot, got {jam}"
+    """Why the ``jammed_part`` fault would not jam the part (at or past the seat), or ''."""
+    jam, seat = cell.faults.jammed_part, cell.slot.success_depth
+    if jam >= seat:
+        return (
+            f"must be less than slot.success_depth ({seat} m) to stop the part short of its "
+            f"seat, got {jam}"
+        )
     return ""
 
 

@@ -253,6 +253,14 @@ def summarise(trials: list[Trial], force_limit: float) -> list[dict]:
     return out
 
 
+def force_check(rows: list[dict], force_limit: float) -> str:
+    """One line: how many trials' peak true contact force passed the cell's limit."""
+    over = sum(r["over_force_limit"] for r in rows)
+    total = sum(r["trials"] for r in rows)
+    found = f"{over} of {total} trials (the CSV's max_force_n)" if over else "no trial"
+    return f"peak true contact force over the cell's safety.max_force ({force_limit:g} N): {found}"
+
+
 def markdown(study: str, rows: list[dict]) -> str:
     """Return the study's table beside the paper's figures."""
     lines = []

@@ -866,3 +866,13 @@ def test_home_pose_inside_the_joint_margin(tmp_path: Path) -> None:
         "home_q joint 7 must be within [-3.0159, 3.0159] rad (the FR3's) less "
         "safety.joint_margin (0.02 rad), got 3.01",
     )
+
+
+def test_a_jam_at_or_past_the_seat_is_refused(tmp_path: Path) -> None:
+    text = RAM_TEXT.rstrip("\n") + "\nfaults:\n  jammed_part: 0.005\n"
+    expect_error(
+        write_cell(tmp_path, text),
+        text.count("\n"),
+        "faults.jammed_part must be less than slot.success_depth (0.005 m) to stop the part "
+        "short of its seat, got 0.005",
+    )

@@ -11,6 +11,7 @@ import pytest
 
 from skills.errors import SkillsError
 from skills.sim.faults import with_faults
+from skills.sim.scene import build_model, slot_geoms, wrong_notch_offset
 
 TREE = Path(__file__).resolve().parents[1] / "trees" / "insert.yaml"
 
@@ -109,7 +110,7 @@ def test_the_fine_insert_without_a_camera_names_it_when_it_gives_up(ram_cell):
         ("camera_black=x", "camera_black takes a number in [0, 1]"),
         ("wrench_drift=-1", "wrench_drift takes a number in [0, 50] N/s"),
         ("slot_occluded=maybe", "slot_occluded takes true or false"),
-        ("jammed_part=0.007", "jammed_part: must be less than slot.depth (0.006 m)"),
+        ("jammed_part=0.005", "jammed_part: must be less than slot.success_depth (0.005 m)"),
         ("wrong_part=2", "wrong_part takes true or false"),
     ],
 )
@@ -141,10 +142,6 @@ def test_a_slow_drift_is_tared_away(ram_cell, tmp_path):
 
 
 def test_the_wrong_part_and_a_jam_exist_only_in_a_faulty_model(ram_cell):
-    import numpy as np
-
-    from skills.sim.scene import build_model, slot_geoms, wrong_notch_offset
-
     cell = with_faults(ram_cell, ["wrong_part=true", "jammed_part=0.002"])
     assert "slot_debris" not in [g[0] for g in slot_geoms(cell)]
     debris = [g for g in slot_geoms(cell, faults=True) if g[0] == "slot_debris"]
@@ -161,7 +158,9 @@ def test_the_wrong_part_and_a_jam_exist_only_in_a_faulty_model(ram_cell):
 
     assert notch_start(right) == pytest.approx(cell.part.notch_offset + cell.part.notch_width / 2)
     assert notch_start(faulty) == pytest.approx(wrong + cell.part.notch_width / 2)
-    assert np.isclose(right.nbody, faulty.nbody)
+    faulty.geom("slot_debris")  # the jam is in the faulty model only
+    with pytest.raises(KeyError):
+        right.geom("slot_debris")
 
 
 @pytest.mark.parametrize(

@@ -13,6 +13,7 @@ import numpy as np
 import py_trees
 import pytest
 
+from skills.control import fr3
 from skills.robot.interface import MotionStatus, Robot
 
 pytest.importorskip("pylibfranka")
@@ -97,12 +98,13 @@ def test_a_joint_driven_to_its_margin_stops_and_holds(franky, ram_cell):
 
     with FrankaRobot(ram_cell, franky.host) as robot:
         robot.advance(0.2)
-        q7 = robot.state().q[6]
-        turn = 3.0159 - q7 + 0.1  # the tool about its own axis: joint 7 past its end
+        end = fr3.JOINT_RANGES[1, 6]
+        turn = end - robot.state().q[6] + 0.1  # the tool about its own axis: joint 7 past it
         robot.move_relative(np.array([0, 0, 0, 0, 0, turn]), speed=0.1)
         result = _wait(robot)
         assert result.status is MotionStatus.FAILED
         assert result.reason.startswith("joint limit: joint 7 reached 2.99")
+        assert robot.state().q[6] < end
         held = robot.state().q[6]
         robot.advance(0.5)
         assert abs(robot.state().q[6] - held) < 0.01

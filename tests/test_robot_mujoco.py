@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from skills.control import fr3
 from skills.robot.interface import MotionStatus, Robot
 from skills.robot.mujoco import MujocoRobot
 from skills.sim.scene import build_model
@@ -162,7 +163,8 @@ def test_the_lead_in_guides_a_part_a_little_off(request, rng, cell_name, dx, dy)
     The SSD's key has 0.2 mm of play each way and its socket's ends 0.3 mm, without a lead-in:
     at 0.23 mm along, the key's ridge does the guiding, while a part 0.25 mm off can catch an
     end wall's corner with a 0.03 deg tilt of the hand (it does in one of the two poses the
-    SSD cell has had)."""
+    SSD cell has had). So the lead-in guides an SSD 0.03 mm past the key's play, not more;
+    that is all this test claims for it."""
     cell = request.getfixturevalue(f"{cell_name}_cell")
     assert cell.slot.lead_in > 0
     past_play = abs(dy) > cell.slot.clearance / 2  # across: on the chamfer
@@ -177,7 +179,8 @@ def test_without_the_lead_in_the_key_stops_the_same_part(ssd_cell, rng):
     import dataclasses
 
     square = dataclasses.replace(ssd_cell, slot=dataclasses.replace(ssd_cell.slot, lead_in=0.0))
-    # the part of the test above that the lead-in guides, now held on the key's square top
+    # the part of the test above that the lead-in guides, now held on the key's square top;
+    # at +0.23 mm the square key's corner still lets it slip in, so only this sign shows it
     truth = descend(square, build_model(ideal(square)), rng, -0.00023, 0.0)
     assert not truth.seated(square)
 
@@ -315,18 +318,58 @@ def test_a_motion_faster_than_the_speed_limit_stops(ram_cell, ram_model, rng):
         assert "safety.max_speed of 0.05 m/s" in result.reason
 
 
-def test_a_joint_driven_to_its_margin_stops_and_a_move_back_runs(ram_cell, ram_model, rng):
-    # Turning the tool about its own axis turns joint 7 alone (from 0.785 rad at home).
+def test_a_joint_driven_to_its_margin_stops_inside_its_end_and_only_a_move_back_runs(
+    ram_cell, ram_model, rng
+):
+    end = fr3.JOINT_RANGES[1, 6]  # joint 7's upper end
+    bound = end - ram_cell.safety.joint_margin
+    # Turning the tool about its own axis turns joint 7 alone, here at the full planned
+    # 0.6 rad/s, from 0.785 rad at home to past the end.
     with MujocoRobot(ram_cell, rng, model=ram_model) as robot:
         robot.advance(0.2)
-        robot.move_relative(np.array([0, 0, 0, 0, 0, 2.4]), speed=0.1)
-        result = run(robot)
+        robot.move_relative(np.array([0, 0, 0, 0, 0, end - robot.state().q[6] + 0.1]))
+        highest = 0.0
+        while robot.motion().status is MotionStatus.RUNNING:
+            robot.advance(0.005)
+            highest = max(highest, robot.state().q[6])
+        result = robot.motion()
         assert result.status is MotionStatus.FAILED
-        assert result.reason.startswith("joint limit: joint 7 reached 2.99")
-        assert "safety.joint_margin inside its upper end (2.996 rad)" in result.reason
-        q7 = robot.state().q[6]
+        assert result.reason.startswith(f"joint limit: joint 7 reached {bound:.3f}")
+        assert "within the cell's safety.joint_margin (0.020 rad) of its upper end (3.0159" in (
+            result.reason
+        )
         robot.advance(0.5)
-        assert abs(robot.state().q[6] - q7) < 0.01  # holding there
-        robot.move_relative(np.array([0, 0, 0, 0, 0, -0.5]), speed=0.1)  # back, away from it
+        highest = max(highest, robot.state().q[6])
+        assert bound < highest < end  # it brakes past the margin, never to the end
+        q7 = robot.state().q[6]
+        robot.move_relative(np.array([0, 0, 0, 0, 0, 0.05]))  # further: stopped at once
+        assert run(robot).reason.startswith("joint limit: joint 7")
+        assert robot.state().q[6] < q7 + 0.005
+        robot.move_relative(np.array([0, 0, 0, 0, 0, -0.5]))  # back, away from it
         assert run(robot).reason == "reached"
         assert robot.state().q[6] < q7 - 0.45
+
+
+def test_the_joint_margin_is_measured_from_each_joints_own_ends():
+    from skills.robot.limits import JOINT_LIMIT, breach_reason, joint_excess
+
+    low, high = fr3.JOINT_RANGES  # joints 4 and 6 have lopsided ranges
+    q = (low + high) / 2
+    q[3] = low[3] + 0.005  # joint 4, 0.015 rad past a 0.02 margin at its lower end
+    q[5] = high[5] - 0.03  # joint 6, inside the margin
+    out = np.zeros(7)
+    joint_excess.py_func(fr3.JOINT_RANGES, 0.02, q, out)
+    assert out[3] == pytest.approx(0.015) and np.count_nonzero(out) == 1
+    said = breach_reason(np.array([JOINT_LIMIT, q[3], low[3] + 0.02, 3]), 1.5)
+    assert said == (
+        "joint limit: joint 4 reached -3.0371 rad, within the cell's safety.joint_margin "
+        "(0.020 rad) of its lower end (-3.0421 rad), at t = 1.500 s; holding there"
+    )
+
+
+def test_part_faults_need_a_model_of_their_own(ram_cell, ram_model, rng):
+    from skills.sim.faults import with_faults
+
+    cell = with_faults(ram_cell, ["wrong_part=true"])
+    with pytest.raises(ValueError, match="built into the model: pass no model"):
+        MujocoRobot(cell, rng, model=ram_model, faults=True)

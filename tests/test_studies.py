@@ -45,6 +45,11 @@ def test_the_summary_counts_the_trials_whose_true_force_passed_the_limit():
         ("no_rl", 0, 10.0),
     ]
     assert "| 75.0 | 2 |" in studies.markdown("ablation", rows)
+    assert studies.force_check(rows, 60.0) == (
+        "peak true contact force over the cell's safety.max_force (60 N): 2 of 4 trials "
+        "(the CSV's max_force_n)"
+    )
+    assert studies.force_check(rows[1:], 60.0).endswith("(60 N): no trial")
 
 
 def test_the_no_vision_and_no_rl_rows_turn_the_cells_schedule_off(ram_cell):

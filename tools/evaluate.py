@@ -57,11 +57,7 @@ def main(argv=None) -> int:
         f"{len(trials)} trials in {wall:.0f} s; table {stem}.md, trials {stem}.csv, "
         f"chart {stem}.png"
     )
-    over = sum(r["over_force_limit"] for r in rows)
-    print(
-        f"peak true contact force over the cell's safety.max_force ({limit:g} N): "
-        + (f"{over} of {len(trials)} trials (the CSV's max_force_n)" if over else "no trial")
-    )
+    print(studies.force_check(rows, limit))
     if args.json:
         print(json.dumps({"rows": rows, "wall_s": round(wall, 1)}))
     return 0

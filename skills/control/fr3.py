@@ -13,6 +13,8 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import numpy as np
+
 
 class Link(NamedTuple):
     """One link: its frame in the parent's, its inertia, and the joint at its origin (axis z)."""
@@ -143,3 +145,4 @@ HAND_DIAG_INERTIA = (0.0011, 0.0026, 0.0017)
 TCP_OFFSET = 0.1034  # [m] along hand z
 
 TORQUE_LIMITS = tuple(link.torque_limit for link in LINKS)
+JOINT_RANGES = np.array([link.joint_range for link in LINKS], float).T.copy()  # (2, 7) [rad]

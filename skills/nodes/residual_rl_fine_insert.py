@@ -94,7 +94,7 @@ class ResidualRLFineInsert(SkillNode):
         self._camera_problem = ""
         self._state = (0, 0, 0, 0, 0, 0)
         self._blocked = False  # the last step or press ended pushed back along the insertion axis
-        self._blocked_depths: list[float] = []  # the depth of each step or press that did
+        self._checks: list[float | None] = []  # each check's depth if blocked, else None
         self._goal = None
         self._pending = None  # (state, action) waiting for its reward
         self._return = 0.0
@@ -149,7 +149,9 @@ class ResidualRLFineInsert(SkillNode):
         """Advance the step's phase: sense and move, investigate, check."""
         if self.past_deadline():
             self.robot.hold()
-            return self.fail(f"fine insert took longer than {self.param('timeout')} s")
+            return self.fail(
+                f"fine insert took longer than {self.param('timeout')} s" + self._stuck_note()
+            )
         if self._phase == "tare":
             return self._tare_step()
         if self._phase in ("moving", "pressing"):
@@ -235,17 +237,18 @@ class ResidualRLFineInsert(SkillNode):
         return goal
 
     def _stuck_note(self) -> str:
-        """Say so if the part was stopped again and again at one depth inside the slot."""
-        last = self._blocked_depths[-STUCK_BLOCKS:]
-        if len(last) < STUCK_BLOCKS or min(last) < STUCK_MIN_DEPTH:
+        """Say so if the last pushes were all stopped at one depth inside the slot."""
+        last = self._checks[-STUCK_BLOCKS:]
+        if len(last) < STUCK_BLOCKS or any(d is None for d in last):
             return ""
-        if max(last) - min(last) > STUCK_SPREAD:
+        if min(last) < STUCK_MIN_DEPTH or max(last) - min(last) > STUCK_SPREAD:
             return ""
         return (
             f"; the part stops {np.mean(last) * 1000:.1f} mm in, short of the seat "
             f"({self.cell.slot.success_depth * 1000:.1f} mm), at each of the last "
             f"{STUCK_BLOCKS} pushes: something in the slot stops it. Check that it is the "
-            "right part for this slot (its key) and that nothing jams the slot"
+            "right part for this slot (its key), that nothing jams the slot, and that the "
+            "part sits in the hand as taught (off along the slot, it lands on the key)"
         )
 
     def _alpha(self, s_v: np.ndarray) -> float:
@@ -293,8 +296,7 @@ class ResidualRLFineInsert(SkillNode):
         depth = self._depth()
         pose = self.robot.state().pose_ee_in_base
         seated = self._blocked and seated_pose(self.cell, self._T_seated, pose)
-        if self._blocked:
-            self._blocked_depths.append(depth)
+        self._checks.append(depth if self._blocked else None)
         self._blocked = False
         self._write(seated)
         if seated:

@@ -13,8 +13,10 @@ import functools
 
 import numpy as np
 
+from skills.control import fr3
 from skills.control.impedance import damping_from_stiffness
 from skills.control.trajectory import CartesianTrajectory
+from skills.robot import limits
 from skills.robot import mujoco_loop as loop
 from skills.robot.interface import MotionResult, MotionStatus
 from skills.transforms import make_transform, rotvec_matrix
@@ -53,7 +55,9 @@ class ImpedanceCommands:
         self._result = MotionResult(
             self._kind,
             MotionStatus.FAILED if limit else MotionStatus.SUCCEEDED,
-            loop.breach_reason(s.breach, float(s.event[0])) if limit else loop.EVENT_REASONS[code],
+            limits.breach_reason(s.breach, float(s.event[0]))
+            if limit
+            else loop.EVENT_REASONS[code],
             float(s.event[0] - self._command_t0),
             float(s.event[1]),
             s.event[2:].copy(),
@@ -68,17 +72,18 @@ class ImpedanceCommands:
         s.ff[:] = 0.0
 
     def _set_limit_baseline(self) -> None:
-        """Record where the command starts from, for the loop's limits (``command[12:16]``):
-        a command that starts past a limit may go on while it does not go further."""
+        """Record where the command starts from, for the loop's limits (``command[12:15]``,
+        ``joint_start``): a command that starts past a limit may go on while it does not go
+        further."""
         s = self._loop
         box = np.array([self.cell.safety.workspace.low, self.cell.safety.workspace.high])
         s.command[12] = float(np.linalg.norm(s.wrench[:3]))
         # the loop's own function, uncompiled: a first call would compile it while the loop
         # waits for the guard
-        s.command[13] = loop.outside.py_func(box, s.T_sp[:3, 3])[0]
+        s.command[13] = limits.outside.py_func(box, s.T_sp[:3, 3])[0]
         s.command[14] = float(np.linalg.norm(s.twist[:3]))
         margin = self.cell.safety.joint_margin
-        s.command[15] = loop.past_joint_margin.py_func(loop.JOINT_RANGE, margin, s.q)[0]
+        limits.joint_excess.py_func(fr3.JOINT_RANGES, margin, s.q, s.joint_start)
 
     def _start(self, kind: str) -> None:
         self._clear_command()

@@ -37,6 +37,7 @@ from skills.control.chain import chain_from_pinocchio
 from skills.control.model import ArmModel
 from skills.errors import RobotError
 from skills.robot import franka_loop as fl
+from skills.robot import limits
 from skills.robot import mujoco_loop as loop
 from skills.robot.commands import ImpedanceCommands
 from skills.robot.interface import Camera, MotionResult, MotionStatus, RGBDFrame, RobotState
@@ -78,7 +79,7 @@ def loop_params(cell: Cell) -> loop.Params:
         np.zeros(7, np.int64),
         0,
         loop.PRESS_SPEED,
-        *loop.safety_params(cell),
+        *limits.safety_params(cell),
     )
 
 

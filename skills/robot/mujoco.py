@@ -21,6 +21,7 @@ from skills.control import fr3
 from skills.control.chain import chain_from_pinocchio, new_terms
 from skills.control.model import ArmModel, Payload
 from skills.control.wrench import lowpass_gain, new_observer, reset_observer
+from skills.robot import limits
 from skills.robot import mujoco_loop as loop
 from skills.robot.commands import ImpedanceCommands
 from skills.robot.interface import RGBDFrame, RobotState
@@ -61,7 +62,8 @@ class MujocoRobot(ImpedanceCommands):
         hidden: this robot's calibration and model errors; default drawn from ``rng``. Teach
             and run on one physical robot share them (:func:`skills.sim.uncertainty.robot`).
         faults: inject the cell's ``faults:`` (camera, wrench, the wrong part, a jam); only a
-            run of a tree asks for them (:func:`skills.insertion.run_insertion`).
+            run of a tree asks for them (:func:`skills.insertion.run_insertion`). The wrong
+            part and a jam are built into the model, so they need ``model`` left out.
     """
 
     def __init__(
@@ -76,6 +78,8 @@ class MujocoRobot(ImpedanceCommands):
     ):
         self.cell = cell
         self.rng = rng
+        if model is not None and faults and (cell.faults.wrong_part or cell.faults.jammed_part):
+            raise ValueError("the wrong part and a jam are built into the model: pass no model")
         self.model = copy.copy(model if model is not None else build_model(cell, faults))
         self.data = mujoco.MjData(self.model)
         self.dt = self.model.opt.timestep
@@ -101,7 +105,7 @@ class MujocoRobot(ImpedanceCommands):
             ),
             int(self.model.sensor("part_board_contact").adr[0]),
             loop.PRESS_SPEED,
-            *loop.safety_params(cell, faults=faults),
+            *limits.safety_params(cell, faults=faults),
         )
         self._loop = loop.new_state(new_terms(), new_observer())
         d = self.data

@@ -19,11 +19,11 @@ import mujoco
 import numpy as np
 from numba import njit
 
-from skills.control import fr3
 from skills.control.chain import Chain, Terms, chain_terms
 from skills.control.impedance import impedance_torque, limit_torque, rotation_error
 from skills.control.trajectory import sample
 from skills.control.wrench import ObserverState, observer_update, wrench_from_torques
+from skills.robot.limits import breached
 
 HOLD, MOVE, PRESS = 0, 1, 2  # modes
 PRESS_SPEED = 0.005  # [m/s] free-space speed of a press: damping along the axis = force / speed
@@ -38,11 +38,7 @@ EVENT_REASONS = {
     TIMEOUT: "timeout",
     LIMIT: "limit",
 }
-FORCE_LIMIT, WORKSPACE_LIMIT, SPEED_LIMIT, JOINT_LIMIT = 1, 2, 3, 4  # state.breach[0]
 SPIKE_TIME = 0.005  # [s] an injected wrench spike's length (one each second)
-SPEED_GROWTH = 0.05  # [m/s] a command that starts past the speed limit may raise it this much
-FORCE_GROWTH = 2.0  # [N] a command that starts past the force limit may raise it this much
-JOINT_RANGE = np.array([link.joint_range for link in fr3.LINKS], float).T.copy()  # (2, 7) [rad]
 
 
 def mj_step_function():
@@ -99,11 +95,10 @@ class State(NamedTuple):
     K: np.ndarray  # (6,) stiffness
     D: np.ndarray  # (6,) damping
     ints: np.ndarray  # (4,) int64: mode, event, has M_prev, noise index
-    # (14,) [0] t0, [1] duration; press: [2] force, [3] max travel, [4] ramp time, [5] reached
+    # (16,) [0] t0, [1] duration; press: [2] force, [3] max travel, [4] ramp time, [5] reached
     # ratio, [6] hold time, [7] when reached, [8] force integral, [9] spiral pitch, [10] spiral
     # speed, [11] spiral radius; every command: [12] estimated force, [13] set-point outside
-    # the workspace [m], [14] tool-point speed [m/s] and [15] the deepest joint past its
-    # margin [rad] when it started
+    # the workspace [m] and [14] tool-point speed [m/s] when it started; [15] unused
     command: np.ndarray
     vectors: np.ndarray  # (5, 3): trajectory axis | press axis, press start, EE x, EE y
     profiles: np.ndarray  # (4, 8, 5) trajectory jerk profiles
@@ -113,51 +108,8 @@ class State(NamedTuple):
     breach: np.ndarray  # (4,) kind, value, limit, axis of the limit that stopped a motion
     q: np.ndarray  # (7,) joint angles of this tick [rad]
     dq: np.ndarray  # (7,) joint speeds of this tick [rad/s]
-
-
-def safety_params(cell, faults: bool = False) -> tuple:
-    """Return the cell's (force limit, workspace box, injected wrench faults, speed limit,
-    joint ranges, joint margin) as :class:`Params` holds them; ``faults`` only for the
-    simulated arm."""
-    box = cell.safety.workspace
-    f = cell.faults
-    wrench = np.array([f.wrench_spikes, f.wrench_drift, 0.0] if faults else [0.0, 0.0, 0.0])
-    return (
-        float(cell.safety.max_force),
-        np.array([box.low, box.high], float),
-        wrench,
-        float(cell.safety.max_speed),
-        JOINT_RANGE.copy(),
-        float(cell.safety.joint_margin),
-    )
-
-
-def breach_reason(breach: np.ndarray, t: float) -> str:
-    """Say which limit stopped a motion, with the value and the time."""
-    kind, value, limit, axis = breach
-    if kind == FORCE_LIMIT:
-        return (
-            f"force limit: the estimated contact force reached {value:.1f} N, over the cell's "
-            f"safety.max_force of {limit:.0f} N, at t = {t:.3f} s; holding there"
-        )
-    if kind == SPEED_LIMIT:
-        return (
-            f"speed limit: the tool point moved at {value:.2f} m/s, over the cell's "
-            f"safety.max_speed of {limit:.2f} m/s, at t = {t:.3f} s; holding there"
-        )
-    if kind == JOINT_LIMIT:
-        end = "lower" if value < limit else "upper"
-        return (
-            f"joint limit: joint {int(axis) + 1} reached {value:.3f} rad, past the cell's "
-            f"safety.joint_margin inside its {end} end ({limit:.3f} rad), at t = {t:.3f} s; "
-            "holding there"
-        )
-    side = "low" if value < limit else "high"
-    return (
-        f"workspace limit: the motion took the tool point's {'xyz'[int(axis)]} to "
-        f"{value:.4f} m, past safety.workspace.{side} ({limit:.4f} m), at t = {t:.3f} s; "
-        "holding there"
-    )
+    joint_start: np.ndarray  # (7,) each joint's excess past the joint margin when the command
+    # started [rad] (:mod:`skills.robot.limits`)
 
 
 def new_state(terms: Terms, observer: ObserverState) -> State:
@@ -182,6 +134,7 @@ def new_state(terms: Terms, observer: ObserverState) -> State:
         np.zeros(8),
         np.zeros(1),
         np.zeros(4),
+        np.zeros(7),
         np.zeros(7),
         np.zeros(7),
     )
@@ -352,80 +305,6 @@ def tick(params, state, q, dq, tau_joint, t):
 
 
 @njit(cache=True)
-def _breach(state, kind, value, limit, axis):
-    state.breach[0] = kind
-    state.breach[1] = value
-    state.breach[2] = limit
-    state.breach[3] = axis
-
-
-@njit(cache=True)
-def outside(workspace, p):
-    """How far ``p`` is outside the workspace box [m] (0 inside), and the axis and bound of
-    the largest excess (axis -1 inside)."""
-    total, axis, bound, worst = 0.0, -1, 0.0, 0.0
-    for r in range(3):
-        excess = max(workspace[0, r] - p[r], p[r] - workspace[1, r], 0.0)
-        total += excess
-        if excess > worst:
-            worst, axis = excess, r
-            bound = workspace[0, r] if p[r] < workspace[0, r] else workspace[1, r]
-    return total, axis, bound
-
-
-@njit(cache=True)
-def past_joint_margin(joint_range, margin, q):
-    """How far the deepest joint is past ``margin`` inside its range [rad] (0 if none), its
-    index (-1 if none) and the bound it is past."""
-    worst, joint, bound = 0.0, -1, 0.0
-    for i in range(q.shape[0]):
-        low, high = joint_range[0, i] + margin, joint_range[1, i] - margin
-        excess = max(low - q[i], q[i] - high, 0.0)
-        if excess > worst:
-            worst, joint = excess, i
-            bound = low if q[i] < low else high
-    return worst, joint, bound
-
-
-@njit(cache=True, inline="always")
-def _norm3(v):
-    """Length of a vector's first three components (a wrench's force, a twist's velocity)."""
-    return np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-
-
-@njit(cache=True)
-def _breached(params, state):
-    """Record and return whether the running command has gone past a limit.
-
-    A command that started past one may go on while it does not go further: a move out of a
-    breach (a back-off) is never stopped by the breach it leaves. ``command[12:16]`` hold the
-    estimated force, the set-point's distance outside the workspace, the tool point's speed and
-    the deepest joint past its margin when the command started
-    (:meth:`ImpedanceCommands._set_limit_baseline`).
-    """
-    force = _norm3(state.wrench)
-    allowed = max(params.force_limit, state.command[12] + FORCE_GROWTH)
-    if force > allowed:
-        _breach(state, FORCE_LIMIT, force, allowed, -1)
-        return True
-    p = state.T_sp[:3, 3]
-    total, axis, bound = outside(params.workspace, p)
-    if total > state.command[13] + 1e-6:
-        _breach(state, WORKSPACE_LIMIT, p[axis], bound, axis)
-        return True
-    speed = _norm3(state.twist)
-    allowed = max(params.max_speed, state.command[14] + SPEED_GROWTH)
-    if speed > allowed:
-        _breach(state, SPEED_LIMIT, speed, allowed, -1)
-        return True
-    excess, joint, bound = past_joint_margin(params.joint_range, params.joint_margin, state.q)
-    if excess > state.command[15] + 1e-4:
-        _breach(state, JOINT_LIMIT, state.q[joint], bound, joint)
-        return True
-    return False
-
-
-@njit(cache=True)
 def command(params, state, t):
     """The command half of a tick: advance the set-point, then the impedance law [Nm].
 
@@ -438,7 +317,7 @@ def command(params, state, t):
         _move_setpoint(state, t)
     elif mode == PRESS:
         _press_setpoint(params, state, t)
-    if mode != HOLD and _breached(params, state):
+    if mode != HOLD and breached(params, state):
         _event(state, LIMIT, t, 0.0)  # hold still where the arm is, stiffness kept
         state.T_sp[:, :] = T
     error = np.zeros(6)

@@ -155,21 +155,21 @@ def _add_arm(spec: mujoco.MjSpec):
 
 def wrong_notch_offset(cell: Cell) -> float:
     """Where the notch of a part keyed for another slot is (the ``wrong_part`` fault) [m]: the
-    mirror of the right one, or 3 notch widths further in if the mirror would still fit."""
+    mirror of the right one, or else 3 notch widths from it towards the part's middle (or
+    away from it, if that would leave the part), so that the slot's key meets the edge."""
     part, slot = cell.part, cell.slot
-    play = (part.notch_width + slot.key_width) / 2
-    if abs(2 * part.notch_offset) > play:
+    play = (part.notch_width + slot.key_width) / 2  # the notch clears the key within this
+    if abs(-part.notch_offset - slot.key_offset) > play:
         return -part.notch_offset
-    return part.notch_offset + (
-        3 * part.notch_width if part.notch_offset <= 0 else -3 * part.notch_width
-    )
+    shift = 3 * part.notch_width * (1.0 if part.notch_offset <= 0 else -1.0)
+    inside = part.width / 2 - part.notch_width / 2
+    return part.notch_offset + (shift if abs(part.notch_offset + shift) < inside else -shift)
 
 
 def _add_part(spec: mujoco.MjSpec, hand, cell: Cell, faults: bool) -> None:
     part = cell.part
-    notch_offset = (
-        wrong_notch_offset(cell) if faults and cell.faults.wrong_part else part.notch_offset
-    )
+    wrong = faults and cell.faults.wrong_part
+    notch_offset = wrong_notch_offset(cell) if wrong else part.notch_offset
     tcp = fr3.TCP_OFFSET
     site = hand.add_site(name="tcp", pos=[0, 0, tcp])
     site.size = [0.002, 0, 0]
