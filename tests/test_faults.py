@@ -181,3 +181,22 @@ def test_a_part_that_cannot_go_in_ends_held_with_the_reason(ram_cell, tmp_path, 
     assert "Check that it is the right part for this slot (its key)" in result.message
     assert result.max_contact_force_n < ram_cell.safety.max_force  # pushed at 25 N, no harder
     assert last["result"] == "FAILURE" and said[0] in last["message"]
+
+
+def test_only_pushes_stopped_in_a_row_at_one_depth_inside_the_slot_are_called_stuck(ram_cell):
+    from skills.training import fine_insert_node
+
+    node = fine_insert_node(10)
+    node.setup(robot=1, cell=ram_cell, rng=1, teach=1, policy=1)
+    cases = {
+        (0.0030, 0.0031, 0.0030): True,  # 3 mm in, 5 mm is seated
+        (None, 0.0030, 0.0031, 0.0030): True,  # the last 3 in a row count
+        (0.0030, 0.0031, None): False,  # the last push was not stopped
+        (0.0030, 0.0026, 0.0030): False,  # 0.4 mm apart: it moved
+        (0.0003, 0.0003, 0.0003): False,  # at the mouth: misaligned, not stuck
+        (0.0079, 0.0079, 0.0080): False,  # deeper than the seat: beside the slot
+        (0.0030, 0.0030): False,  # too few
+    }
+    for checks, stuck in cases.items():
+        node._checks = list(checks)
+        assert ("the part stops" in node._stuck_note()) is stuck, checks

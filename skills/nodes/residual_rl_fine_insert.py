@@ -243,6 +243,8 @@ class ResidualRLFineInsert(SkillNode):
             return ""
         if min(last) < STUCK_MIN_DEPTH or max(last) - min(last) > STUCK_SPREAD:
             return ""
+        if max(last) >= self.cell.slot.success_depth:  # "deeper" than the seat: beside the slot
+            return ""
         return (
             f"; the part stops {np.mean(last) * 1000:.1f} mm in, short of the seat "
             f"({self.cell.slot.success_depth * 1000:.1f} mm), at each of the last "
