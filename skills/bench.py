@@ -239,9 +239,17 @@ def _hold_on_franka(cell: Cell, host: str, seconds: float) -> dict:
 
 
 def _rss_mb() -> float:
-    """This process's resident memory now [MB] (Linux)."""
+    """This process's resident memory now [MB] (Linux), after a garbage collection and after
+    the C allocator has handed its free pages back (glibc ``malloc_trim``, where there is one):
+    the memory in use, not what the allocator happens to keep."""
+    import contextlib
+    import ctypes
+    import gc
     import os
 
+    gc.collect()
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
     with open("/proc/self/statm") as f:
         pages = int(f.read().split()[1])
     return pages * os.sysconf("SC_PAGE_SIZE") / 1e6
@@ -257,10 +265,10 @@ def bench_soak(cell: Cell, trials: int = 1000, tree: Path = TREE, progress=None)
 
     The first and the last trial use seed 0; the others seeds 1, 2, ...: the same seed must
     give the same result at the end of the shift as at its start. Memory is read after every
-    trial; it rises over the first ~10 (imports, compiled code, caches) and then moves up and
-    down by some 50 MB with the allocator. The growth is the median of the last 50 readings
-    less the median of readings 10-59. Run folders are removed once read, so the disk does
-    not fill.
+    trial (:func:`_rss_mb`); it rises over the first ~10 (imports, compiled code, caches). The
+    growth is the median of the last 50 readings less the median of readings 10-59, and the
+    slope is a straight line fitted to readings 10 onwards, per 1000 trials. Run folders are
+    removed once read, so the disk does not fill.
     """
     import shutil
     import tempfile
@@ -293,6 +301,11 @@ def bench_soak(cell: Cell, trials: int = 1000, tree: Path = TREE, progress=None)
         # the two windows must not overlap: below 110 trials there is no growth figure
         "rss_growth_mb": (
             round(float(np.median(rss[-50:]) - np.median(early)), 1) if len(rss) >= 110 else None
+        ),
+        "rss_slope_mb_per_1000": (
+            round(float(np.polyfit(np.arange(10, len(rss)), rss[10:], 1)[0]) * 1000, 1)
+            if len(rss) >= 110
+            else None
         ),
         "rss_mb": round(rss[-1], 1),
         "rss_max_mb": round(max(rss), 1),

@@ -14,3 +14,4 @@ def test_a_short_soak_repeats_its_first_trial_last_and_reads_memory(ram_cell):
     assert figures["success"] == 3  # seeds 0, 1, 0 all seat on the RAM cell
     assert figures["rss_mb"] > 100
     assert figures["rss_growth_mb"] is None  # 3 trials cannot show a growth
+    assert figures["rss_slope_mb_per_1000"] is None
