@@ -130,12 +130,14 @@ def breached(params, state):
     if speed > allowed:
         _breach(state, SPEED_LIMIT, speed, allowed, -1)
         return True
-    excess = np.zeros(state.q.shape[0])
-    joint_excess(params.joint_range, params.joint_margin, state.q, excess)
-    for i in range(excess.shape[0]):
-        if excess[i] > state.joint_start[i] + JOINT_ATOL:
-            low = params.joint_range[0, i] + params.joint_margin
-            high = params.joint_range[1, i] - params.joint_margin
-            _breach(state, JOINT_LIMIT, state.q[i], low if state.q[i] < low else high, i)
+    margin = params.joint_margin
+    for i in range(state.q.shape[0]):  # as joint_excess, without an array per tick
+        q, low, high = (
+            state.q[i],
+            params.joint_range[0, i] + margin,
+            params.joint_range[1, i] - margin,
+        )
+        if max(low - q, q - high, 0.0) > state.joint_start[i] + JOINT_ATOL:
+            _breach(state, JOINT_LIMIT, q, low if q < low else high, i)
             return True
     return False
