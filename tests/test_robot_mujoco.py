@@ -358,7 +358,7 @@ def test_the_joint_margin_is_measured_from_each_joints_own_ends():
     q[3] = low[3] + 0.005  # joint 4, 0.015 rad past a 0.02 margin at its lower end
     q[5] = high[5] - 0.03  # joint 6, inside the margin
     out = np.zeros(7)
-    joint_excess.py_func(fr3.JOINT_RANGES, 0.02, q, out)
+    joint_excess(fr3.JOINT_RANGES, 0.02, q, out)
     assert out[3] == pytest.approx(0.015) and np.count_nonzero(out) == 1
     said = breach_reason(np.array([JOINT_LIMIT, q[3], low[3] + 0.02, 3]), 1.5)
     assert said == (

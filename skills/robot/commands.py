@@ -83,7 +83,7 @@ class ImpedanceCommands:
         s.command[13] = limits.outside.py_func(box, s.T_sp[:3, 3])[0]
         s.command[14] = float(np.linalg.norm(s.twist[:3]))
         margin = self.cell.safety.joint_margin
-        limits.joint_excess.py_func(fr3.JOINT_RANGES, margin, s.q, s.joint_start)
+        limits.joint_excess(fr3.JOINT_RANGES, margin, s.q, s.joint_start)
 
     def _start(self, kind: str) -> None:
         self._clear_command()

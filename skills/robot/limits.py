@@ -83,13 +83,20 @@ def outside(workspace, p):
     return total, axis, bound
 
 
-@njit(cache=True)
-def joint_excess(joint_range, margin, q, out):
+@njit(cache=True, inline="always")
+def _past_margin(joint_range, margin, q, i):
+    """How far joint ``i`` is past ``margin`` inside its range [rad] (0 if not), and the
+    bound it is past (or nearest)."""
+    low, high = joint_range[0, i] + margin, joint_range[1, i] - margin
+    return max(low - q[i], q[i] - high, 0.0), (low if q[i] < low else high)
+
+
+def joint_excess(joint_range, margin, q, out) -> None:
     """Write into ``out`` how far each joint is past ``margin`` inside its range [rad] (0 if
-    not)."""
+    not): the loop's own check, uncompiled, for a command's baseline (a first compiled call
+    would compile while the loop waits for the guard)."""
     for i in range(q.shape[0]):
-        low, high = joint_range[0, i] + margin, joint_range[1, i] - margin
-        out[i] = max(low - q[i], q[i] - high, 0.0)
+        out[i] = _past_margin.py_func(joint_range, margin, q, i)[0]
 
 
 @njit(cache=True, inline="always")
@@ -130,14 +137,9 @@ def breached(params, state):
     if speed > allowed:
         _breach(state, SPEED_LIMIT, speed, allowed, -1)
         return True
-    margin = params.joint_margin
-    for i in range(state.q.shape[0]):  # as joint_excess, without an array per tick
-        q, low, high = (
-            state.q[i],
-            params.joint_range[0, i] + margin,
-            params.joint_range[1, i] - margin,
-        )
-        if max(low - q, q - high, 0.0) > state.joint_start[i] + JOINT_ATOL:
-            _breach(state, JOINT_LIMIT, q, low if q < low else high, i)
+    for i in range(state.q.shape[0]):
+        excess, bound = _past_margin(params.joint_range, params.joint_margin, state.q, i)
+        if excess > state.joint_start[i] + JOINT_ATOL:
+            _breach(state, JOINT_LIMIT, state.q[i], bound, i)
             return True
     return False
