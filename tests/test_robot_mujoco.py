@@ -8,9 +8,11 @@ import numpy as np
 import pytest
 
 from skills.control import fr3
+from skills.robot import mujoco_loop
 from skills.robot.interface import MotionStatus, Robot
 from skills.robot.mujoco import MujocoRobot
 from skills.sim.scene import build_model
+from skills.transforms import pose_matrix
 from tests.conftest import ideal
 
 HOLD_ATOL = 1e-3  # [m] drift allowed while holding a pose for 2 s
@@ -21,6 +23,7 @@ MOMENT_ATOL = 0.1  # [Nm]
 PRESS_FORCE_ATOL = 3.0  # [N] true contact force when the press stops on force
 TRAVEL_ATOL = 3e-4  # [m] travel past max_travel when the press stops on travel
 TICK = 0.02  # [s]
+CAP_RTOL = 0.3  # a braked motion's peak speed past its cap, as a share of the cap
 
 
 def run(robot, limit=10.0):
@@ -67,6 +70,45 @@ def test_relative_move_is_in_the_ee_frame(ram_robot):
     ram_robot.advance(0.5)
     moved = ram_robot.state().pose_ee_in_base[:3, 3] - start[:3, 3]
     assert moved @ start[:3, 2] == pytest.approx(0.01, abs=STEP_FINAL_ATOL)
+
+
+def peak_speed(robot, seconds):
+    """Advance ``seconds``; return the tool point's peak speed [m/s]."""
+    peak = 0.0
+    for _ in range(round(seconds / 0.002)):
+        robot.advance(0.002)
+        peak = max(peak, float(np.linalg.norm(robot.state().twist_ee_in_base[:3])))
+    return peak
+
+
+@pytest.mark.parametrize("direction", [(0.0, 0.0, 1.0), (1.0, 0.0, 0.0), (0.6, -0.8, 0.0)])
+def test_a_move_in_contact_is_braked_past_its_speed_through_the_hold_after_it(ram_robot, direction):
+    """A set-point 3 mm ahead, as a step's push stored against the board: braked, the tool
+    point still gets there, never faster than the cap, also after the move's own time (the
+    hold); the next command drops the brake."""
+    cap = 0.005
+    start = ram_robot.state().pose_ee_in_base.copy()
+    goal = start @ pose_matrix(0.003 * np.array(direction))
+    ram_robot.move_to(goal, contact_speed=cap)
+    assert peak_speed(ram_robot, 1.5) < cap * (1 + CAP_RTOL)
+    assert ram_robot.motion().reason == "reached"
+    assert np.linalg.norm(ram_robot.state().pose_ee_in_base[:3, 3] - goal[:3, 3]) < STEP_FINAL_ATOL
+    ram_robot.move_to(start)
+    assert peak_speed(ram_robot, 1.0) > 2 * cap
+
+
+def test_a_spirals_slide_across_its_axis_is_braked_past_its_cap(ram_robot):
+    """The brake of a spiral press: only the speed across the press axis past the cap."""
+    s = ram_robot._loop
+    axis = np.array([0.0, 0.0, 1.0])
+    s.ff[:] = 0.0
+    s.twist[:3] = (0.02, 0.0, 0.01)  # sliding at 20 mm/s, pressing in at 10
+    mujoco_loop._lateral_brake(s, axis, 0.005)
+    assert s.ff[:3] == pytest.approx([-mujoco_loop.LIMITER_DAMPING * 0.015, 0.0, 0.0])
+    s.ff[:] = 0.0
+    s.twist[:3] = (0.003, -0.003, 0.01)  # under the cap
+    mujoco_loop._lateral_brake(s, axis, 0.005)
+    assert not s.ff.any()
 
 
 def test_estimates_a_known_external_wrench(ram_robot):

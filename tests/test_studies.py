@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+from pathlib import Path
 
 import numpy as np
 
@@ -64,3 +65,18 @@ def test_the_no_vision_and_no_rl_rows_turn_the_cells_schedule_off(ram_cell):
     full = fine_insert_node(10, **studies.ablation_literals("full"))
     full.setup(robot=1, cell=ram_cell, rng=1, teach=1, policy=1)
     assert full._alpha(np.array([0.004, 0, 0, 0, 0, 0])) == ram_cell.rl.alpha_far
+
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_parts_that_slip_into_the_opening_stay_under_the_force_limit(ram_cell):
+    """Trials whose part, pushed on the board, slipped into the opening and struck the key at
+    12 mm/s (76-83 N), and a spiral whose part slid along the slot into its end at 24 mm/s
+    (64 N), before moves in contact and spiral slides were braked (docs/results.md)."""
+    ablation = studies._Worker(str(ROOT / "cells" / "ram.yaml"), None, "ablation", 0)
+    for trial in (3, 28, 96):
+        assert ablation.run(("full", "-", trial)).max_force_n < ram_cell.safety.max_force
+    comparison = studies._Worker(str(ROOT / "cells" / "ram.yaml"), None, "comparison", 0)
+    spiral = comparison.run(("teach_spiral", "fixed", 19))
+    assert spiral.success and spiral.max_force_n < ram_cell.safety.max_force

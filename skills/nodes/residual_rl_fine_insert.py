@@ -30,6 +30,11 @@ from skills.vision.pbvs import ee_error_from_camera, locate
 STEP_SPEED = 0.02  # [m/s] moves in contact
 MAX_STEP = 0.004  # [m] no single step moves further (a bad fit never becomes a wild motion)
 MAX_LEAD = 0.003  # [m] the set-point never leads the measured pose by more (~9 N at 3000 N/m)
+# A step's push (up to the lead's) is stored while the part rests on the board or a wall top;
+# when it slips into the opening or off the wall, the arm is braked past this speed, a press's
+# own (unbraked, the part struck the key, a chamfer or the slot's floor at 11-17 mm/s: 60-90 N
+# for a millisecond).
+CONTACT_SPEED = 0.005  # [m/s]
 TARE_TICKS = 5  # ticks of the free-space wrench averaged into its bias (0.1 s at 50 Hz)
 TARE_MAX_FORCE = 15.0  # [N] a free-space bias beyond this is a fault, not model error
 # A part blocked this many times at one depth inside the slot is stopped by something there
@@ -204,7 +209,7 @@ class ResidualRLFineInsert(SkillNode):
         norm = np.linalg.norm(u[:3])
         if norm > MAX_STEP:
             u[:3] *= MAX_STEP / norm
-        self.robot.move_to(self._next_setpoint(u), STEP_SPEED)
+        self.robot.move_to(self._next_setpoint(u), STEP_SPEED, contact_speed=CONTACT_SPEED)
         self._phase = "moving"
         self._steps += 1
         return running(

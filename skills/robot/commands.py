@@ -70,6 +70,7 @@ class ImpedanceCommands:
         s.ints[0] = loop.HOLD
         s.v_sp[:] = 0.0
         s.ff[:] = 0.0
+        s.command[15] = 0.0  # a move's speed cap ends with the next command
 
     def _set_limit_baseline(self) -> None:
         """Record where the command starts from, for the loop's limits (``command[12:15]``,
@@ -91,7 +92,13 @@ class ImpedanceCommands:
         self._command_t0 = self._now()
         self._result = MotionResult(kind, MotionStatus.RUNNING)
 
-    def move_to(self, pose_ee_in_base: np.ndarray, speed: float | None = None, start=None) -> None:
+    def move_to(
+        self,
+        pose_ee_in_base: np.ndarray,
+        speed: float | None = None,
+        start=None,
+        contact_speed: float = 0.0,
+    ) -> None:
         """Move the set-point to a pose along a jerk-limited straight line.
 
         Args:
@@ -99,6 +106,10 @@ class ImpedanceCommands:
             speed: translational speed limit [m/s], at most the cell's; rotation speed,
                 acceleration and jerk limits are scaled alike, so a slow move is also gentle.
             start: where the line starts (default: the current set-point).
+            contact_speed: the tool point moves no faster than this [m/s] (0: no cap) until
+                the next command; past it a stiff damper brakes it. A move in contact uses it:
+                a part pushed against a surface that slips past it then moves on gently, and
+                does not strike what it meets next.
 
         The trajectory is planned outside the guard: a loop in another process keeps running
         meanwhile, and only the copy into its state is guarded.
@@ -134,6 +145,7 @@ class ImpedanceCommands:
             s.T_start[:] = trajectory.T_start
             s.vectors[0] = trajectory.axis
             s.command[:2] = (self._now(), trajectory.duration)
+            s.command[15] = contact_speed
             self._set_limit_baseline()
             s.ints[0] = loop.MOVE
 

@@ -89,8 +89,12 @@ class Robot(Protocol):
         """Return the current state."""
         ...
 
-    def move_to(self, pose_ee_in_base: np.ndarray, speed: float | None = None) -> None:
-        """Move the set-point to a pose along a jerk-limited line, at most ``speed`` [m/s]."""
+    def move_to(
+        self, pose_ee_in_base: np.ndarray, speed: float | None = None, contact_speed: float = 0.0
+    ) -> None:
+        """Move the set-point to a pose along a jerk-limited line, at most ``speed`` [m/s];
+        with ``contact_speed`` [m/s] the tool point is braked past that speed (a move in
+        contact), until the next command."""
         ...
 
     def move_relative(self, delta_ee: np.ndarray, speed: float | None = None) -> None:

@@ -27,6 +27,9 @@ from skills.robot.limits import breached
 
 HOLD, MOVE, PRESS = 0, 1, 2  # modes
 PRESS_SPEED = 0.005  # [m/s] free-space speed of a press: damping along the axis = force / speed
+# Past its speed cap a braked motion meets this damping (a 25 N press's, at its 5 mm/s).
+LIMITER_DAMPING = 5000.0  # [N s/m]
+SPIRAL_SLIP = 1.5  # a spiral's part slides at most this times its path speed (or a press's)
 PRESS_KI = 10.0  # [1/s] integral gain of the press's force loop
 PRESS_CONTACT = 0.5  # the force loop acts once the estimate is past this share of the force
 PRESS_I_MAX = 0.4  # its correction is at most this share of the force
@@ -98,7 +101,8 @@ class State(NamedTuple):
     # (16,) [0] t0, [1] duration; press: [2] force, [3] max travel, [4] ramp time, [5] reached
     # ratio, [6] hold time, [7] when reached, [8] force integral, [9] spiral pitch, [10] spiral
     # speed, [11] spiral radius; every command: [12] estimated force, [13] set-point outside
-    # the workspace [m] and [14] tool-point speed [m/s] when it started; [15] unused
+    # the workspace [m] and [14] tool-point speed [m/s] when it started; [15] a move's speed cap
+    # in contact [m/s], kept through the hold that follows it (0: none)
     command: np.ndarray
     vectors: np.ndarray  # (5, 3): trajectory axis | press axis, press start, EE x, EE y
     profiles: np.ndarray  # (4, 8, 5) trajectory jerk profiles
@@ -213,6 +217,39 @@ def _move_setpoint(state, t):
 
 
 @njit(cache=True)
+def _brake(ff, v, cap):
+    """Add to ``ff`` a stiff damper's force on the velocity ``v`` [m/s] past ``cap``: a speed
+    under the cap is left alone."""
+    speed = np.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
+    if speed > cap:
+        k = LIMITER_DAMPING * (speed - cap) / speed
+        for r in range(3):
+            ff[r] -= k * v[r]
+
+
+@njit(cache=True)
+def _contact_brake(state):
+    """A move in contact, and the hold after it: the tool point moves no faster than
+    ``command[15]`` [m/s]. A push stored against the board, released when the part slips into
+    the opening or off a wall top, then does not drive it into the key, a chamfer or the
+    slot's floor."""
+    state.ff[:3] = 0.0
+    _brake(state.ff, state.twist[:3], state.command[15])
+
+
+@njit(cache=True)
+def _lateral_brake(state, axis, cap):
+    """A spiral's part held back by friction lags its set-point and, once free, slides to it:
+    across ``axis`` it moves no faster than ``cap`` [m/s], so it does not strike the slot's
+    end."""
+    along = axis[0] * state.twist[0] + axis[1] * state.twist[1] + axis[2] * state.twist[2]
+    lateral = np.zeros(3)
+    for r in range(3):
+        lateral[r] = state.twist[r] - along * axis[r]
+    _brake(state.ff, lateral, cap)
+
+
+@njit(cache=True)
 def _press_setpoint(params, state, t):
     """The press: no stiffness along its axis, a ramped force, damping that caps its speed."""
     cmd = state.command
@@ -254,6 +291,8 @@ def _press_setpoint(params, state, t):
     for r in range(3):
         state.ff[r] = axis[r] * push
         state.ff[3 + r] = 0.0
+    if spiral:
+        _lateral_brake(state, axis, max(params.press_speed, SPIRAL_SLIP * cmd[10]))
     if -state.wrench[2] >= ratio * force:
         if cmd[7] < 0:
             cmd[7] = t
@@ -320,6 +359,8 @@ def command(params, state, t):
     if mode != HOLD and breached(params, state):
         _event(state, LIMIT, t, 0.0)  # hold still where the arm is, stiffness kept
         state.T_sp[:, :] = T
+    if state.command[15] > 0.0 and mode != PRESS:
+        _contact_brake(state)
     error = np.zeros(6)
     velocity_error = np.zeros(6)
     error[:3] = T[:3, 3] - state.T_sp[:3, 3]
