@@ -33,6 +33,11 @@ class ContactParams(NamedTuple):
 
 CONTACT = ContactParams()
 
+# The corners of the card's inserted edge are rounded by this (a routed PCB edge, bevelled at its
+# contacts). Square, the edge chattered on a wall's flat top (a box sliding on a box) and
+# dropped off it at 5-7 mm/s under a press: 60-67 N for a millisecond (docs/results.md).
+EDGE_RADIUS = 0.0002  # [m]
+
 PART_GROUP = 1  # collision bit of the part and hand
 BOARD_GROUP = 2  # collision bit of the board and slot
 # Contact sensor output: count, net force and torque (base frame), centre of pressure.
@@ -54,10 +59,22 @@ def _quat(R: np.ndarray) -> np.ndarray:
     return q
 
 
-def _box(body, name, half, pos, rgba, *, collide, quat=(1, 0, 0, 0), mass=None, material=None):
+def _box(
+    body,
+    name,
+    half,
+    pos,
+    rgba,
+    *,
+    collide,
+    quat=(1, 0, 0, 0),
+    mass=None,
+    material=None,
+    kind=mujoco.mjtGeom.mjGEOM_BOX,
+):
     geom = body.add_geom()
     geom.name = name
-    geom.type = mujoco.mjtGeom.mjGEOM_BOX
+    geom.type = kind
     geom.size = half
     geom.pos = pos
     geom.quat = quat
@@ -199,9 +216,37 @@ def _add_part(spec: mujoco.MjSpec, hand, cell: Cell, faults: bool) -> None:
         notch_offset - part.notch_width / 2,
         notch_offset + part.notch_width / 2,
     )
+    r = min(EDGE_RADIUS, half_t)
     piece("part_upper", -w2, w2, top, upper)
-    piece("part_left", -w2, n0, upper, edge)
-    piece("part_right", n1, w2, upper, edge)
+    piece("part_left", -w2, n0, upper, edge - r)
+    piece("part_right", n1, w2, upper, edge - r)
+    along_x = (np.sqrt(0.5), 0.0, np.sqrt(0.5), 0.0)  # a capsule's axis (its z) turned onto x
+    for name, x0, x1 in (("part_left", -w2, n0), ("part_right", n1, w2)):
+        # the edge's last r: a flat strip between two rounded corners (capsules along x)
+        half_x, centre = (x1 - x0) / 2, (x0 + x1) / 2
+        strip = [half_x, half_t - r, r / 2]
+        if strip[1] > 0:
+            _box(
+                body,
+                f"{name}_edge",
+                strip,
+                [centre, 0, edge - r / 2],
+                green,
+                collide=PART_GROUP,
+                mass=mass_per_volume * 8 * strip[0] * strip[1] * strip[2],
+            )
+        for k, side in enumerate((-1.0, 1.0)):
+            _box(
+                body,
+                f"{name}_corner{k}",
+                [r, half_x - r, 0],
+                [centre, side * (half_t - r), edge - r],
+                green,
+                collide=PART_GROUP,
+                quat=along_x,
+                mass=mass_per_volume * 2 * half_x * r * r,
+                kind=mujoco.mjtGeom.mjGEOM_CAPSULE,
+            )
     body.add_site(name="part_edge", pos=[0, 0, edge]).size = [0.001, 0, 0]
     # The board's contact wrench on the part, summed inside mj_step (scoring only).
     contact = spec.add_sensor(
