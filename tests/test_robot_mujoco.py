@@ -185,10 +185,13 @@ def test_aligned_part_slides_in(ram_cell, ram_model, rng):
 
 @pytest.mark.parametrize(
     "dx, dy, tilt_deg",
-    [(0.0, 0.0006, 0.0), (0.0, -0.0006, 0.0), (0.0, 0.0, 2.0), (0.001, 0.0, 0.0)],
-    ids=["0.6mm-across", "-0.6mm-across", "2deg-tilt", "1mm-along"],
+    [(0.0, 0.0008, 0.0), (0.0, -0.0008, 0.0), (0.0, 0.0, 2.0), (0.001, 0.0, 0.0)],
+    ids=["0.8mm-across", "-0.8mm-across", "2deg-tilt", "1mm-along"],
 )
 def test_misaligned_part_jams(ram_cell, ram_model, rng, dx, dy, tilt_deg):
+    """Past the lead-in (0.15 mm of clearance, the 0.3 mm chamfer, the edge's rounded corners):
+    on the wall top. The part hangs 0.17 mm toward -y of where the hand is sent, so -0.6 mm
+    lands at the chamfer's very top, and the rounded corner slides in from there."""
     truth = descend(ram_cell, ram_model, rng, dx, dy, tilt_deg)
     assert truth.inserted_depth < 0.5 * ram_cell.slot.success_depth
     assert np.linalg.norm(truth.contact_wrench_ee[:3]) > 5.0
