@@ -217,14 +217,15 @@ def _move_setpoint(state, t):
 
 
 @njit(cache=True)
-def _brake(ff, v, cap):
-    """Add to ``ff`` a stiff damper's force on the velocity ``v`` [m/s] past ``cap``: a speed
-    under the cap is left alone."""
-    speed = np.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
+def _brake(ff, vx, vy, vz, cap):
+    """Add to ``ff`` a stiff damper's force on the velocity (vx, vy, vz) [m/s] past ``cap``: a
+    speed under the cap is left alone."""
+    speed = np.sqrt(vx**2 + vy**2 + vz**2)
     if speed > cap:
         k = LIMITER_DAMPING * (speed - cap) / speed
-        for r in range(3):
-            ff[r] -= k * v[r]
+        ff[0] -= k * vx
+        ff[1] -= k * vy
+        ff[2] -= k * vz
 
 
 @njit(cache=True)
@@ -233,8 +234,9 @@ def _contact_brake(state):
     ``command[15]`` [m/s]. A push stored against the board, released when the part slips into
     the opening or off a wall top, then does not drive it into the key, a chamfer or the
     slot's floor."""
+    v = state.twist
     state.ff[:3] = 0.0
-    _brake(state.ff, state.twist[:3], state.command[15])
+    _brake(state.ff, v[0], v[1], v[2], state.command[15])
 
 
 @njit(cache=True)
@@ -242,11 +244,9 @@ def _lateral_brake(state, axis, cap):
     """A spiral's part held back by friction lags its set-point and, once free, slides to it:
     across ``axis`` it moves no faster than ``cap`` [m/s], so it does not strike the slot's
     end."""
-    along = axis[0] * state.twist[0] + axis[1] * state.twist[1] + axis[2] * state.twist[2]
-    lateral = np.zeros(3)
-    for r in range(3):
-        lateral[r] = state.twist[r] - along * axis[r]
-    _brake(state.ff, lateral, cap)
+    v = state.twist
+    along = axis[0] * v[0] + axis[1] * v[1] + axis[2] * v[2]
+    _brake(state.ff, v[0] - along * axis[0], v[1] - along * axis[1], v[2] - along * axis[2], cap)
 
 
 @njit(cache=True)
