@@ -359,7 +359,7 @@ def command(params, state, t):
     if mode != HOLD and breached(params, state):
         _event(state, LIMIT, t, 0.0)  # hold still where the arm is, stiffness kept
         state.T_sp[:, :] = T
-    if state.command[15] > 0.0 and mode != PRESS:
+    if state.command[15] > 0.0:  # a move's cap (every other command starts with it at 0)
         _contact_brake(state)
     error = np.zeros(6)
     velocity_error = np.zeros(6)
