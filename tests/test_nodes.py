@@ -453,3 +453,18 @@ def test_a_part_beside_the_slot_at_the_seated_depth_is_not_seated(ram_cell):
     assert not seated_pose(ram_cell, T_seated, short)
     within = T_seated @ pose_matrix((0.5 * LATERAL_TOLERANCE, -0.5 * LATERAL_TOLERANCE, 0.0))
     assert seated_pose(ram_cell, T_seated, within)
+
+
+def test_a_part_stopped_short_of_the_success_depth_is_not_seated(ram_cell):
+    """A module wedged against the key 0.4 mm short of the success depth was once called
+    seated (the depth check then allowed 0.5 mm short); now the estimate must pass the success
+    depth by more than its own error, and a part deeper than the floor by a mm is beside it."""
+    from skills.nodes.poses import DEPTH_ERROR, FLOOR_MARGIN, seated_depth
+
+    slot = ram_cell.slot
+    assert not seated_depth(ram_cell, slot.success_depth - 0.0004)
+    assert not seated_depth(ram_cell, slot.success_depth)
+    assert not seated_depth(ram_cell, slot.success_depth + 0.9 * DEPTH_ERROR)
+    assert seated_depth(ram_cell, slot.success_depth + 1.1 * DEPTH_ERROR)
+    assert seated_depth(ram_cell, slot.depth)
+    assert not seated_depth(ram_cell, slot.depth + 1.1 * FLOOR_MARGIN)

@@ -6,6 +6,7 @@ from py_trees.common import Status
 from py_trees.ports import PortInformation
 
 from skills.nodes.base import SkillNode
+from skills.nodes.poses import DEPTH_ERROR
 
 
 class IsInserted(SkillNode):
@@ -28,7 +29,8 @@ class IsInserted(SkillNode):
         if self.get_input("inserted"):
             self.feedback_message = f"seated ({depth:.1f} mm)"
             return Status.SUCCESS
+        seated_from = (self.cell.slot.success_depth + DEPTH_ERROR) * 1000
         return self.fail(
-            f"not seated (depth {depth:.1f} mm, seated at "
-            f"{self.cell.slot.success_depth * 1000:.1f} mm): check the board and the part"
+            f"not seated (depth {depth:.1f} mm, seated from {seated_from:.2f} mm): check the "
+            "board and the part"
         )

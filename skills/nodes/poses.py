@@ -46,7 +46,11 @@ def inserted_depth(cell: Cell, T_seated: np.ndarray, pose_ee_in_base: np.ndarray
     return float(cell.slot.depth - remaining)
 
 
-SEATED_TOLERANCE = 0.0005  # [m] the robot's depth check allows this much either side
+# [m] the robot's estimate of inserted depth is this close to the true depth: the pick height
+# repeats to +-0.1 mm, and over 110 study trials of both cells the estimate was within 0.11 mm.
+DEPTH_ERROR = 0.00015
+# [m] a depth this far past the slot's floor is a part beside the slot, not in it
+FLOOR_MARGIN = 0.001
 
 
 # [m] a seated part's tool point lies this close to the seated pose the robot estimates, across
@@ -55,10 +59,12 @@ LATERAL_TOLERANCE = 0.0015
 
 
 def seated_depth(cell: Cell, depth: float) -> bool:
-    """Return whether an estimated depth [m] is a seated part: at the success depth, and not
-    past the slot's floor (further down means the part went beside the slot, onto the board)."""
+    """Return whether an estimated depth [m] is a seated part: past the success depth by more
+    than the estimate's error (a part stopped short is never called seated; a seated one sits
+    at the floor, 0.4-1 mm deeper), and not past the slot's floor (further down means the part
+    went beside the slot, onto the board)."""
     slot = cell.slot
-    return slot.success_depth - SEATED_TOLERANCE <= depth <= slot.depth + 2 * SEATED_TOLERANCE
+    return slot.success_depth + DEPTH_ERROR <= depth <= slot.depth + FLOOR_MARGIN
 
 
 def seated_pose(
