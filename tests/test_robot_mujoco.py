@@ -418,3 +418,27 @@ def test_part_faults_need_a_model_of_their_own(ram_cell, ram_model, rng):
     cell = with_faults(ram_cell, ["wrong_part=true"])
     with pytest.raises(ValueError, match="built into the model: pass no model"):
         MujocoRobot(cell, rng, model=ram_model, faults=True)
+
+
+def test_the_cards_edge_has_rounded_corners_and_keeps_its_outline(ram_cell, ram_model):
+    """Four capsules of EDGE_RADIUS round the inserted edge's corners, either side of the
+    notch; the edge still ends where the flat strip between them does, the card keeps its
+    thickness, and its mass is the cell's less the notch."""
+    import mujoco
+
+    from skills.sim.scene import EDGE_RADIUS
+
+    m = ram_model
+    ids = [i for i in range(m.ngeom) if m.body(m.geom_bodyid[i]).name == "part"]
+    capsules = [i for i in ids if m.geom_type[i] == mujoco.mjtGeom.mjGEOM_CAPSULE]
+    boxes = [i for i in ids if m.geom_type[i] == mujoco.mjtGeom.mjGEOM_BOX]
+    assert len(capsules) == 4 and len(capsules) + len(boxes) == len(ids)
+    assert np.allclose(m.geom_size[capsules, 0], EDGE_RADIUS)
+    capsule_bottom = max(m.geom_pos[i][2] + m.geom_size[i][0] for i in capsules)
+    box_bottom = max(m.geom_pos[i][2] + m.geom_size[i][2] for i in boxes)
+    assert capsule_bottom == pytest.approx(box_bottom, abs=1e-9)
+    half_t = ram_cell.part.thickness / 2
+    assert max(abs(m.geom_pos[i][1]) + m.geom_size[i][0] for i in capsules) == pytest.approx(half_t)
+    part = ram_cell.part
+    notch_share = part.notch_width * part.notch_depth / (part.width * part.height)
+    assert m.body_mass[m.body("part").id] == pytest.approx(part.mass * (1 - notch_share))
