@@ -6,12 +6,15 @@ Hypothesis draws the inputs from a fixed seed (``derandomize``), so a run is rep
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import json
+import math
 import re
 import tempfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -138,12 +141,41 @@ def expect_config_or_one_line(load, path: Path):
         return None
 
 
+def nonfinite(value, where: str = "cell"):
+    """Yield where a loaded config holds a NaN or an infinity."""
+    if value is None or isinstance(value, (bool, str, Path)):
+        return
+    if isinstance(value, (int, float)):
+        if not math.isfinite(value):
+            yield where
+    elif isinstance(value, np.ndarray):
+        if value.dtype.kind in "fc" and not np.all(np.isfinite(value)):
+            yield where
+    elif dataclasses.is_dataclass(value):
+        for field in dataclasses.fields(value):
+            yield from nonfinite(getattr(value, field.name), f"{where}.{field.name}")
+    elif isinstance(value, dict):
+        for key, item in value.items():
+            yield from nonfinite(item, f"{where}.{key}")
+    elif isinstance(value, (list, tuple)):
+        for i, item in enumerate(value):
+            yield from nonfinite(item, f"{where}[{i}]")
+
+
+def test_nonfinite_finds_a_nan_deep_in_a_cell(ram_cell):
+    part = dataclasses.replace(ram_cell.part, mass=float("nan"))
+    assert list(nonfinite(dataclasses.replace(ram_cell, part=part))) == ["cell.part.mass"]
+    assert list(nonfinite(ram_cell)) == []
+
+
 @FUZZ
 @given(data=st.data())
 def test_a_mutated_cell_file_loads_or_names_its_line(data):
     path = _write("ram.yaml", mutate(RAM_TEXT, data))
     cell = expect_config_or_one_line(load_cell, path)
     assert cell is None or isinstance(cell, Cell)
+    if cell is not None:  # what loads is a usable cell: no NaN or infinity anywhere in it
+        assert list(nonfinite(cell)) == []
 
 
 @FUZZ
