@@ -59,7 +59,7 @@ def _quat(R: np.ndarray) -> np.ndarray:
     return q
 
 
-def _box(
+def _geom(
     body,
     name,
     half,
@@ -72,6 +72,9 @@ def _box(
     material=None,
     kind=mujoco.mjtGeom.mjGEOM_BOX,
 ):
+    """Add a geom to ``body``: a box unless ``kind`` says otherwise, ``half`` its MuJoCo size
+    (half-lengths for a box; radius and half-length for a capsule). It collides with the other
+    group when ``collide`` is a group bit."""
     geom = body.add_geom()
     geom.name = name
     geom.type = kind
@@ -148,11 +151,11 @@ def _add_arm(spec: mujoco.MjSpec):
     hand.ipos = fr3.HAND_COM
     hand.inertia = fr3.HAND_DIAG_INERTIA
     hand.explicitinertial = True
-    _box(
+    _geom(
         hand, "hand_body", [0.03, 0.1, 0.03], [0, 0, 0.035], [0.9, 0.9, 0.92, 1], collide=PART_GROUP
     )
     for side in (-1, 1):
-        _box(
+        _geom(
             hand,
             f"finger_{'lr'[side > 0]}",
             [0.01, 0.009, 0.025],
@@ -201,7 +204,7 @@ def _add_part(spec: mujoco.MjSpec, hand, cell: Cell, faults: bool) -> None:
     def piece(name, x0, x1, z0, z1):
         half = [(x1 - x0) / 2, half_t, (z1 - z0) / 2]
         mass = mass_per_volume * 8 * half[0] * half[1] * half[2]
-        _box(
+        _geom(
             body,
             name,
             half,
@@ -226,7 +229,7 @@ def _add_part(spec: mujoco.MjSpec, hand, cell: Cell, faults: bool) -> None:
         half_x, centre = (x1 - x0) / 2, (x0 + x1) / 2
         strip = [half_x, half_t - r, r / 2]
         if strip[1] > 0:
-            _box(
+            _geom(
                 body,
                 f"{name}_edge",
                 strip,
@@ -236,7 +239,7 @@ def _add_part(spec: mujoco.MjSpec, hand, cell: Cell, faults: bool) -> None:
                 mass=mass_per_volume * 8 * strip[0] * strip[1] * strip[2],
             )
         for k, side in enumerate((-1.0, 1.0)):
-            _box(
+            _geom(
                 body,
                 f"{name}_corner{k}",
                 [r, half_x - r, 0],
@@ -332,7 +335,7 @@ def _add_board(spec: mujoco.MjSpec, cell: Cell, faults: bool) -> None:
     T = board.pose.matrix()
     body.pos, body.quat = T[:3, 3], _quat(T[:3, :3])
     lx, ly, lz = board.size
-    _box(
+    _geom(
         body,
         "board_plate",
         [lx / 2, ly / 2, lz / 2],
@@ -347,7 +350,7 @@ def _add_board(spec: mujoco.MjSpec, cell: Cell, faults: bool) -> None:
     for name, half, centre, (roll, pitch) in slot_geoms(cell, faults):
         pos = T_slot[:3, :3] @ centre + T_slot[:3, 3]
         R = T_slot[:3, :3] @ pose_matrix((0, 0, 0), np.degrees((roll, pitch, 0.0)))[:3, :3]
-        _box(body, name, half, pos, dark, collide=BOARD_GROUP, quat=_quat(R))
+        _geom(body, name, half, pos, dark, collide=BOARD_GROUP, quat=_quat(R))
     body.add_site(name="slot", pos=T_slot[:3, 3], quat=q_slot).size = [0.001, 0, 0]
 
 
@@ -360,7 +363,7 @@ def _add_camera(spec: mujoco.MjSpec, hand, cell: Cell) -> None:
     camera.fovy = float(np.degrees(2 * np.arctan(cam.height / (2 * cam.fy))))
     camera.resolution = [cam.width, cam.height]
     body = hand.add_body(name="camera_body", pos=T[:3, 3], quat=_quat(T[:3, :3]))
-    _box(
+    _geom(
         body,
         "camera_case",
         [0.045, 0.0125, 0.0125],
