@@ -420,6 +420,16 @@ def test_part_faults_need_a_model_of_their_own(ram_cell, ram_model, rng):
         MujocoRobot(cell, rng, model=ram_model, faults=True)
 
 
+def test_a_part_landing_on_the_chamfers_very_top_slides_in_on_its_rounded_corner(
+    ram_cell, ram_model, rng
+):
+    """Sent 0.6 mm toward -y (it hangs 0.17 mm further that way), the part's side lands where
+    the chamfer meets the wall top. The rounded corner slides down the chamfer and seats; a
+    square corner (EDGE_RADIUS near 0) stuck there, 0.3 mm above the opening."""
+    truth = descend(ram_cell, ram_model, rng, 0.0, -0.0006)
+    assert truth.seated(ram_cell)
+
+
 def test_the_cards_edge_has_rounded_corners_and_keeps_its_outline(ram_cell, ram_model):
     """Four capsules of EDGE_RADIUS round the inserted edge's corners, either side of the
     notch; the edge still ends where the flat strip between them does, the card keeps its
