@@ -23,9 +23,15 @@ def load_cell_or_report(path: Path) -> Cell | None:
 def note_first_compile(real_arm: bool = False) -> None:
     """Say so when this run will first compile the 1 kHz loop (once per install): the
     simulated arm's, or (``real_arm``) the Franka backend's."""
-    from skills.robot.mujoco_loop import is_compiled
+    from skills.control import servo
 
-    if not is_compiled(real_arm):
+    if real_arm:
+        compiled = servo.is_cached(servo.command)
+    else:
+        from skills.robot import mujoco_loop  # imports MuJoCo: only for the simulated arm
+
+        compiled = mujoco_loop.is_compiled()
+    if not compiled:
         which = "the Franka backend's" if real_arm else "the simulated arm's"
         print(
             f"compiling {which} 1 kHz loop (first run only, about 15 s)...",

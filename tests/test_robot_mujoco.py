@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from skills.control import fr3
-from skills.robot import mujoco_loop
+from skills.control import servo
 from skills.robot.interface import MotionStatus, Robot
 from skills.robot.mujoco import MujocoRobot
 from skills.sim.scene import build_model
@@ -103,11 +103,11 @@ def test_a_spirals_slide_across_its_axis_is_braked_past_its_cap(ram_robot):
     axis = np.array([0.0, 0.0, 1.0])
     s.ff[:] = 0.0
     s.twist[:3] = (0.02, 0.0, 0.01)  # sliding at 20 mm/s, pressing in at 10
-    mujoco_loop._lateral_brake(s, axis, 0.005)
-    assert s.ff[:3] == pytest.approx([-mujoco_loop.LIMITER_DAMPING * 0.015, 0.0, 0.0])
+    servo._lateral_brake(s, axis, 0.005)
+    assert s.ff[:3] == pytest.approx([-servo.LIMITER_DAMPING * 0.015, 0.0, 0.0])
     s.ff[:] = 0.0
     s.twist[:3] = (0.003, -0.003, 0.01)  # under the cap
-    mujoco_loop._lateral_brake(s, axis, 0.005)
+    servo._lateral_brake(s, axis, 0.005)
     assert not s.ff.any()
 
 
@@ -396,7 +396,7 @@ def test_a_joint_driven_to_its_margin_stops_inside_its_end_and_only_a_move_back_
 
 
 def test_the_joint_margin_is_measured_from_each_joints_own_ends():
-    from skills.robot.limits import JOINT_LIMIT, breach_reason, joint_excess
+    from skills.control.limits import JOINT_LIMIT, breach_reason, joint_excess
 
     low, high = fr3.JOINT_RANGES  # joints 4 and 6 have lopsided ranges
     q = (low + high) / 2

@@ -1,7 +1,7 @@
 """The command layer both backends share: moves, presses, stiffness and hold, written into the
-compiled loop's state (:mod:`skills.robot.mujoco_loop`), and the results of its events.
+servo law's state (:mod:`skills.control.servo`), and the results of its events.
 
-A backend keeps ``self._loop`` (a :class:`mujoco_loop.State`) and ``self.cell``, gives its robot
+A backend keeps ``self._loop`` (a :class:`skills.control.servo.State`) and ``self.cell``, gives its robot
 time through ``_now()``, and guards the loop's state with ``_guard()`` (a lock when the loop runs
 in another thread, nothing when it runs in the caller's).
 """
@@ -13,11 +13,20 @@ import functools
 
 import numpy as np
 
-from skills.control import fr3
+from skills.control import fr3, limits
 from skills.control.impedance import damping_from_stiffness
+from skills.control.servo import (
+    EVENT_REASONS,
+    HOLD,
+    LIMIT,
+    MOVE,
+    NO_EVENT,
+    PRESS,
+    Int,
+    Slot,
+    Vector,
+)
 from skills.control.trajectory import CartesianTrajectory
-from skills.robot import limits
-from skills.robot import mujoco_loop as loop
 from skills.robot.interface import MotionResult, MotionStatus
 from skills.transforms import make_transform, rotvec_matrix
 
@@ -49,15 +58,13 @@ class ImpedanceCommands:
 
     def _take_event(self) -> None:
         s = self._loop
-        code = int(s.ints[1])
-        s.ints[1] = loop.NO_EVENT
-        limit = code == loop.LIMIT
+        code = int(s.ints[Int.EVENT])
+        s.ints[Int.EVENT] = NO_EVENT
+        limit = code == LIMIT
         self._result = MotionResult(
             self._kind,
             MotionStatus.FAILED if limit else MotionStatus.SUCCEEDED,
-            limits.breach_reason(s.breach, float(s.event[0]))
-            if limit
-            else loop.EVENT_REASONS[code],
+            limits.breach_reason(s.breach, float(s.event[0])) if limit else EVENT_REASONS[code],
             float(s.event[0] - self._command_t0),
             float(s.event[1]),
             s.event[2:].copy(),
@@ -67,22 +74,22 @@ class ImpedanceCommands:
 
     def _clear_command(self) -> None:
         s = self._loop
-        s.ints[0] = loop.HOLD
+        s.ints[Int.MODE] = HOLD
         s.v_sp[:] = 0.0
         s.ff[:] = 0.0
-        s.command[15] = 0.0  # a move's speed cap ends with the next command
+        s.command[Slot.CONTACT_SPEED] = 0.0  # a move's speed cap ends with the next command
 
     def _set_limit_baseline(self) -> None:
-        """Record where the command starts from, for the loop's limits (``command[12:15]``,
+        """Record where the command starts from, for the law's limits (the ``START_`` slots,
         ``joint_start``): a command that starts past a limit may go on while it does not go
         further."""
         s = self._loop
         box = np.array([self.cell.safety.workspace.low, self.cell.safety.workspace.high])
-        s.command[12] = float(np.linalg.norm(s.wrench[:3]))
+        s.command[Slot.START_FORCE] = float(np.linalg.norm(s.wrench[:3]))
         # the loop's own function, uncompiled: a first call would compile it while the loop
         # waits for the guard
-        s.command[13] = limits.outside.py_func(box, s.T_sp[:3, 3])[0]
-        s.command[14] = float(np.linalg.norm(s.twist[:3]))
+        s.command[Slot.START_OUTSIDE] = limits.outside.py_func(box, s.T_sp[:3, 3])[0]
+        s.command[Slot.START_SPEED] = float(np.linalg.norm(s.twist[:3]))
         margin = self.cell.safety.joint_margin
         limits.joint_excess(fr3.JOINT_RANGES, margin, s.q, s.joint_start)
 
@@ -143,11 +150,12 @@ class ImpedanceCommands:
             s.T_sp[:] = start
             s.profiles[:] = trajectory.profiles
             s.T_start[:] = trajectory.T_start
-            s.vectors[0] = trajectory.axis
-            s.command[:2] = (self._now(), trajectory.duration)
-            s.command[15] = contact_speed
+            s.vectors[Vector.AXIS] = trajectory.axis
+            s.command[Slot.T0] = self._now()
+            s.command[Slot.DURATION] = trajectory.duration
+            s.command[Slot.CONTACT_SPEED] = contact_speed
             self._set_limit_baseline()
-            s.ints[0] = loop.MOVE
+            s.ints[Int.MODE] = MOVE
 
     def move_relative(self, delta_ee: np.ndarray, speed: float | None = None) -> None:
         """Move by ``delta_ee`` = (translation [m], rotation vector [rad]) in the EE frame.
@@ -184,27 +192,29 @@ class ImpedanceCommands:
         s = self._loop
         T = s.terms.T
         s.T_sp[:] = T
-        s.vectors[1] = T[:3, 2]
-        s.vectors[2] = T[:3, 3]
-        s.vectors[3] = T[:3, 0]
-        s.vectors[4] = T[:3, 1]
+        s.vectors[Vector.PRESS_AXIS] = T[:3, 2]
+        s.vectors[Vector.PRESS_START] = T[:3, 3]
+        s.vectors[Vector.EE_X] = T[:3, 0]
+        s.vectors[Vector.EE_Y] = T[:3, 1]
         pitch, speed, radius = spiral if spiral is not None else (0.0, 0.0, 0.0)
-        s.command[:12] = (
-            self._now(),
-            duration,
-            force,
-            max_travel,
-            press.ramp_time,
-            press.reached_ratio,
-            press.hold_time,
-            -1.0,  # when the force was first reached
-            0.0,  # the force loop's integral
-            pitch,
-            speed,
-            radius,
-        )
+        slots = {
+            Slot.T0: self._now(),
+            Slot.DURATION: duration,
+            Slot.FORCE: force,
+            Slot.MAX_TRAVEL: max_travel,
+            Slot.RAMP_TIME: press.ramp_time,
+            Slot.REACHED_RATIO: press.reached_ratio,
+            Slot.HOLD_TIME: press.hold_time,
+            Slot.REACHED_AT: -1.0,  # not reached yet
+            Slot.FORCE_INTEGRAL: 0.0,
+            Slot.SPIRAL_PITCH: pitch,
+            Slot.SPIRAL_SPEED: speed,
+            Slot.SPIRAL_RADIUS: radius,
+        }
+        for slot, value in slots.items():
+            s.command[slot] = value
         self._set_limit_baseline()
-        s.ints[0] = loop.PRESS
+        s.ints[Int.MODE] = PRESS
 
     @_guarded
     def set_stiffness(self, translational: float, rotational: float) -> None:

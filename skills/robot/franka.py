@@ -3,7 +3,7 @@ libfranka 0.21, which speaks to the FR3 only: a Panda needs libfranka 0.9).
 
 The robot's own 1 kHz torque session runs in a control process of its own
 (:mod:`skills.robot.franka_loop`): each tick reads the state (``readOnce``), computes the
-shared impedance law and set-points of :mod:`skills.robot.mujoco_loop` (``command``) from the
+servo law both arms run (:func:`skills.control.servo.command`) from the
 robot's pose, its model's Jacobian and its external wrench estimate, and writes the torques
 (``writeOnce``). The robot compensates gravity itself, so the command carries none. This side
 writes the commands (the same :class:`ImpedanceCommands` as the simulated arm) into the memory
@@ -32,13 +32,9 @@ import time
 import numpy as np
 
 from skills.cell import Cell
-from skills.control import fr3
-from skills.control.chain import chain_from_pinocchio
-from skills.control.model import ArmModel
+from skills.control import fr3, servo
 from skills.errors import RobotError
 from skills.robot import franka_loop as fl
-from skills.robot import limits
-from skills.robot import mujoco_loop as loop
 from skills.robot.commands import ImpedanceCommands
 from skills.robot.interface import Camera, MotionResult, MotionStatus, RGBDFrame, RobotState
 
@@ -65,22 +61,12 @@ def part_load(cell: Cell) -> tuple[float, tuple, tuple]:
     return m, (0.0, 0.0, z), (ixx, 0.0, 0.0, 0.0, iyy, 0.0, 0.0, 0.0, izz)
 
 
-def loop_params(cell: Cell) -> loop.Params:
-    """The compiled loop's constants for a real arm (no observer, no simulated sensors)."""
-    arm = ArmModel()  # unused by the command half of the loop; the robot has its own model
-    return loop.Params(
-        chain_from_pinocchio(arm.model, arm.frame),
-        0.001,
-        np.array(fr3.TORQUE_LIMITS, float),
-        float(cell.controller.torque_rate_limit),
-        1.0,
-        1.0,
-        np.zeros(7),
-        np.zeros(7, np.int64),
-        0,
-        loop.PRESS_SPEED,
-        *limits.safety_params(cell),
-    )
+CONTROL_PERIOD = 0.001  # [s] libfranka's 1 kHz
+
+
+def loop_params(cell: Cell) -> servo.Params:
+    """The servo law's constants for a real arm (it senses and models itself)."""
+    return servo.law_params(cell.controller, cell.safety, CONTROL_PERIOD, fr3.TORQUE_LIMITS)
 
 
 class FrankaRobot(ImpedanceCommands):
@@ -202,12 +188,14 @@ class FrankaRobot(ImpedanceCommands):
 
     def _poll(self) -> None:
         """Take the loop's event and notice a fault (the session ended, or time stopped)."""
-        if self._loop.ints[1] != loop.NO_EVENT:  # only the loop sets it: look before locking
+        if (
+            self._loop.ints[servo.Int.EVENT] != servo.NO_EVENT
+        ):  # only the loop sets it: look before locking
             with self._guard():
                 if self._result.status is MotionStatus.RUNNING:
                     self._take_event()
                 else:  # the command it ended was stopped already
-                    self._loop.ints[1] = loop.NO_EVENT
+                    self._loop.ints[servo.Int.EVENT] = servo.NO_EVENT
         if self._fault:
             if self._result.status is MotionStatus.RUNNING:
                 self._failed(self._fault)

@@ -3,7 +3,7 @@
 The session runs apart from the process that runs the tree: ``readOnce`` holds the Python
 interpreter while it waits for the robot, and a tree, a camera or a plot in the same
 interpreter would make the loop late. The two processes share one block of memory that holds
-the compiled loop's :class:`~skills.robot.mujoco_loop.State` (set-point, command, stiffness,
+the servo law's :class:`~skills.control.servo.State` (set-point, command, stiffness,
 the measurement and the events) and a status block (robot time, tick counts, the fault, the
 compute time of every tick). The tree's side writes commands into the state under a lock
 shared by both; a tick that finds the lock taken sends the torque of the tick before rather
@@ -26,9 +26,10 @@ from typing import NamedTuple
 
 import numpy as np
 
+from skills.control import fr3, servo
 from skills.control.chain import new_terms
 from skills.control.wrench import new_observer
-from skills.robot import mujoco_loop as loop
+from skills.transforms import rotvec
 
 # status block
 TIME, TICKS, BUSY, STOP, RUNNING, STALL, FAULT_LEN = range(7)
@@ -39,7 +40,7 @@ TICK_RING = 1 << 17  # compute times kept [us], about two minutes at 1 kHz
 
 
 class Settings(NamedTuple):
-    """What the control process needs besides the loop's Params."""
+    """What the control process needs besides the law's Params."""
 
     collision: tuple  # (contact torque, collision torque, contact force, collision force)
     load: tuple  # (mass [kg], centre of mass in the flange frame [m], inertia (9,) [kg m^2])
@@ -49,7 +50,7 @@ class Settings(NamedTuple):
 class Shared(NamedTuple):
     """Views of the shared block (the same layout in both processes)."""
 
-    state: loop.State
+    state: servo.State
     status: np.ndarray  # (STATUS_SIZE,) float64
     fault: np.ndarray  # (FAULT_BYTES,) uint8, utf-8
     tick_us: np.ndarray  # (TICK_RING,) compute time of each tick [us], at tick % TICK_RING
@@ -58,7 +59,7 @@ class Shared(NamedTuple):
 
 def _template() -> Shared:
     return Shared(
-        loop.new_state(new_terms(), new_observer()),
+        servo.new_state(new_terms(), new_observer()),
         np.zeros(STATUS_SIZE),
         np.zeros(FAULT_BYTES, np.uint8),
         np.zeros(TICK_RING),
@@ -112,7 +113,7 @@ def read_fault(shared: Shared) -> str:
     return bytes(shared.fault[:n]).decode("utf-8", "replace")
 
 
-def serve(host: str, params: loop.Params, settings: Settings, buffer, lock, conn) -> None:
+def serve(host: str, params: servo.Params, settings: Settings, buffer, lock, conn) -> None:
     """The control process: connect, configure, then answer requests until ``quit``.
 
     Requests come as (number, name); every answer is (number, kind, message), the first one
@@ -170,9 +171,6 @@ EE_ANGLE = 1.0  # [deg]
 def end_effector_problem(F_T_EE: np.ndarray) -> str:
     """Say what is wrong if the robot's end effector (flange to EE, set in Desk and by
     ``setEE``) is not the Franka Hand's tool point that the cells and teach data assume."""
-    from skills.control import fr3
-    from skills.transforms import rotvec
-
     expected = np.eye(4)
     c, s = np.cos(-np.pi / 4), np.sin(-np.pi / 4)
     expected[:2, :2] = [[c, -s], [s, c]]
@@ -224,9 +222,9 @@ _LATENCY_REQUEST = None
 def _compiled_command(params, state):
     """Return the compiled ``command`` for these argument types, called without numba's
     dispatch (which costs several microseconds a call on a busy machine)."""
-    loop.command(params, state, 0.0)  # compile, or load from numba's cache
-    signature = loop.command.signatures[0]
-    return loop.command.overloads[signature].entry_point
+    servo.command(params, state, 0.0)  # compile, or load from numba's cache
+    signature = servo.command.signatures[0]
+    return servo.command.overloads[signature].entry_point
 
 
 def _measure(rs, shared: Shared) -> None:
@@ -267,7 +265,7 @@ def _session(plf, robot, model, params, settings, shared, lock, conn, command, n
             _model_terms(rs, model, shared)
             _measure(rs, shared)
             state.T_sp[:, :] = state.terms.T
-            state.ints[0] = loop.HOLD
+            state.ints[servo.Int.MODE] = servo.HOLD
             state.v_sp[:] = 0.0
             state.ff[:] = 0.0
             state.tau[:] = 0.0

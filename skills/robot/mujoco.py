@@ -4,8 +4,9 @@ Each tick the controller reads only what a Franka reads (joint angles, velocitie
 link-side joint torques), computes pose, Jacobian and gravity from its own imperfect model,
 and writes joint torques. The external wrench is estimated from the joint torques. What the
 simulator knows beyond that (contact forces, inserted depth) is in :meth:`MujocoRobot.truth`,
-for scoring only. The ticks themselves run compiled, in :mod:`skills.robot.mujoco_loop`; this
-class holds the commands and the results.
+for scoring only. The ticks themselves run compiled, in :mod:`skills.robot.mujoco_loop`, on
+the servo law both arms share (:mod:`skills.control.servo`); this class holds the commands and
+the results.
 """
 
 from __future__ import annotations
@@ -17,11 +18,10 @@ import mujoco
 import numpy as np
 
 from skills.cell import Cell
-from skills.control import fr3
+from skills.control import fr3, servo
 from skills.control.chain import chain_from_pinocchio, new_terms
 from skills.control.model import ArmModel, Payload
 from skills.control.wrench import lowpass_gain, new_observer, reset_observer
-from skills.robot import limits
 from skills.robot import mujoco_loop as loop
 from skills.robot.commands import ImpedanceCommands
 from skills.robot.interface import RGBDFrame, RobotState
@@ -92,11 +92,10 @@ class MujocoRobot(ImpedanceCommands):
         )
         self.arm = ArmModel(believed, self.hidden.link_mass_scale)
         sensing = cell.uncertainty.wrench
-        self._params = loop.Params(
+        f = cell.faults
+        self._params = loop.SimParams(
+            servo.law_params(cell.controller, cell.safety, self.dt, fr3.TORQUE_LIMITS),
             chain_from_pinocchio(self.arm.model, self.arm.frame),
-            self.dt,
-            np.array(fr3.TORQUE_LIMITS, float),
-            float(cell.controller.torque_rate_limit),
             float(sensing.observer_gain),
             float(lowpass_gain(sensing.filter_hz, self.dt)),
             np.asarray(self.hidden.torque_offset, float),
@@ -104,10 +103,9 @@ class MujocoRobot(ImpedanceCommands):
                 [self.model.sensor(f"joint{i + 1}_torque").adr[0] + 2 for i in range(7)], np.int64
             ),
             int(self.model.sensor("part_board_contact").adr[0]),
-            loop.PRESS_SPEED,
-            *limits.safety_params(cell, faults=faults),
+            np.array([f.wrench_spikes, f.wrench_drift, 0.0] if faults else [0.0, 0.0, 0.0]),
         )
-        self._loop = loop.new_state(new_terms(), new_observer())
+        self._loop = servo.new_state(new_terms(), new_observer())
         d = self.data
         # Everything the compiled loop takes but the noise and the time, fetched once (the MjData
         # arrays are views that stay valid for the life of the data): a tick-sized advance is
@@ -168,10 +166,13 @@ class MujocoRobot(ImpedanceCommands):
         mujoco.mj_forward(self.model, d)
         s = self._loop
         reset_observer(s.observer)
-        s.ints[:3] = (loop.HOLD, loop.NO_EVENT, 0)
+        s.ints[servo.Int.MODE] = servo.HOLD
+        s.ints[servo.Int.EVENT] = servo.NO_EVENT
+        s.ints[servo.Int.HAS_PREVIOUS_M] = 0
         s.peak_force[0] = 0.0
         s.wrench[:] = 0.0  # no estimate yet (never the last trial's)
-        loop.update_model(self._params, s, self.data.qpos[:7].copy(), np.zeros(7))
+        p = self._params
+        servo.update_model(p.chain, p.law.dt, s, self.data.qpos[:7].copy(), np.zeros(7))
         s.q[:] = self.data.qpos[:7]
         s.dq[:] = 0.0
         s.tau[:] = s.terms.g
@@ -184,7 +185,7 @@ class MujocoRobot(ImpedanceCommands):
         self.rng = rng
         self.camera.rng = rng
         self._noise = np.zeros((0, 7))
-        self._loop.ints[3] = 0
+        self._loop.ints[servo.Int.NOISE_ROW] = 0
 
     def reset_to_pose(self, pose_ee_in_base: np.ndarray) -> None:
         """Put the arm at rest with its tool point at a pose (inverse kinematics)."""
@@ -201,12 +202,12 @@ class MujocoRobot(ImpedanceCommands):
         n = max(1, int(round(period / self.dt)))
         self._ensure_noise(n)
         loop.run(*self._run_args, self._noise, n, self.data.time)
-        if self._loop.ints[1] != loop.NO_EVENT:
+        if self._loop.ints[servo.Int.EVENT] != servo.NO_EVENT:
             self._take_event()
 
     def _ensure_noise(self, n: int) -> None:
         # Blocks are drawn in the same order whatever the period, so a seed gives one stream.
-        index = int(self._loop.ints[3])
+        index = int(self._loop.ints[servo.Int.NOISE_ROW])
         if len(self._noise) - index >= n:
             return
         rest = self._noise[index:]
@@ -216,7 +217,7 @@ class MujocoRobot(ImpedanceCommands):
             blocks.append(self.rng.normal(0.0, sigma, (NOISE_BLOCK, 7)))
         if len(blocks) > 1:
             self._noise = np.ascontiguousarray(np.concatenate(blocks))
-            self._loop.ints[3] = 0
+            self._loop.ints[servo.Int.NOISE_ROW] = 0
 
     # --- reading ---------------------------------------------------------------------------
 

@@ -1,5 +1,5 @@
 """Faults of the simulated camera, injected from the cell's ``faults:`` (or ``--fault``); the
-wrench faults act in the compiled loop (:mod:`skills.robot.mujoco_loop`).
+wrench faults act in the simulated arm's compiled loop (:mod:`skills.robot.mujoco_loop`).
 
 Only a run of ``tools/run.py`` (``run_insertion``) injects them: teaching, training, the
 studies and the benchmarks never do, whatever the cell says. They are drawn from a random

@@ -1,11 +1,12 @@
-"""The cell's safety limits as the compiled loop checks them, on every backend.
+"""The cell's safety limits as the servo law checks them, on every backend.
 
 Every tick of a move or press, :func:`breached` compares the estimated contact force, the
 set-point against the workspace box, the measured tool-point speed and the measured joint
 angles with the cell's ``safety:``. Past one, the loop holds where the arm is (stiffness kept)
 and :func:`breach_reason` says which limit, the value and the time. A command that starts past
 a limit may go on while it goes no further, so a back-off out of a breach always runs: the
-baselines are recorded at its start (:meth:`ImpedanceCommands._set_limit_baseline`).
+baselines are recorded at its start
+(:meth:`skills.robot.commands.ImpedanceCommands._set_limit_baseline`).
 """
 
 from __future__ import annotations
@@ -20,23 +21,6 @@ FORCE_GROWTH = 2.0  # [N] a command that starts past the force limit may raise i
 SPEED_GROWTH = 0.05  # [m/s] a command that starts past the speed limit may raise it this much
 WORKSPACE_ATOL = 1e-6  # [m] a set-point this little further out is not going further
 JOINT_ATOL = 1e-4  # [rad] a joint this little deeper is not going deeper (sensor noise)
-
-
-def safety_params(cell, faults: bool = False) -> tuple:
-    """Return the cell's (force limit, workspace box, injected wrench faults, speed limit,
-    joint ranges, joint margin) as :class:`~skills.robot.mujoco_loop.Params` holds them;
-    ``faults`` only for the simulated arm."""
-    box = cell.safety.workspace
-    f = cell.faults
-    wrench = np.array([f.wrench_spikes, f.wrench_drift, 0.0] if faults else [0.0, 0.0, 0.0])
-    return (
-        float(cell.safety.max_force),
-        np.array([box.low, box.high], float),
-        wrench,
-        float(cell.safety.max_speed),
-        fr3.JOINT_RANGES.copy(),
-        float(cell.safety.joint_margin),
-    )
 
 
 def breach_reason(breach: np.ndarray, t: float) -> str:
@@ -114,26 +98,26 @@ def _breach(state, kind, value, limit, axis):
 
 
 @njit(cache=True)
-def breached(params, state):
+def breached(params, state, start):
     """Record and return whether the running command has gone past a limit.
 
-    ``command[12:15]`` hold the estimated force, the set-point's distance outside the
-    workspace and the tool point's speed when the command started, ``joint_start`` each
+    ``start`` holds the estimated force [N], the set-point's distance outside the workspace [m]
+    and the tool point's speed [m/s] when the command started, ``state.joint_start`` each
     joint's excess past its margin: a command may go on past a limit while it goes no further,
     and no joint may go deeper than it started.
     """
     force = _norm3(state.wrench)
-    allowed = max(params.force_limit, state.command[12] + FORCE_GROWTH)
+    allowed = max(params.force_limit, start[0] + FORCE_GROWTH)
     if force > allowed:
         _breach(state, FORCE_LIMIT, force, allowed, -1)
         return True
     p = state.T_sp[:3, 3]
     total, axis, bound = outside(params.workspace, p)
-    if total > state.command[13] + WORKSPACE_ATOL:
+    if total > start[1] + WORKSPACE_ATOL:
         _breach(state, WORKSPACE_LIMIT, p[axis], bound, axis)
         return True
     speed = _norm3(state.twist)
-    allowed = max(params.max_speed, state.command[14] + SPEED_GROWTH)
+    allowed = max(params.max_speed, start[2] + SPEED_GROWTH)
     if speed > allowed:
         _breach(state, SPEED_LIMIT, speed, allowed, -1)
         return True
