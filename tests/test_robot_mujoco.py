@@ -7,8 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from skills.control import fr3
-from skills.control import servo
+from skills.control import fr3, servo
 from skills.robot.interface import MotionStatus, Robot
 from skills.robot.mujoco import MujocoRobot
 from skills.sim.scene import build_model

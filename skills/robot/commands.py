@@ -1,9 +1,9 @@
 """The command layer both backends share: moves, presses, stiffness and hold, written into the
 servo law's state (:mod:`skills.control.servo`), and the results of its events.
 
-A backend keeps ``self._loop`` (a :class:`skills.control.servo.State`) and ``self.cell``, gives its robot
-time through ``_now()``, and guards the loop's state with ``_guard()`` (a lock when the loop runs
-in another thread, nothing when it runs in the caller's).
+A backend keeps ``self._loop`` (a :class:`skills.control.servo.State`) and ``self.cell``,
+gives its robot time through ``_now()``, and guards the loop's state with ``_guard()`` (a lock
+when the loop runs in another thread, nothing when it runs in the caller's).
 """
 
 from __future__ import annotations
