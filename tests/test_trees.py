@@ -22,7 +22,8 @@ from py_trees.parsers.behaviour_tree_xml import parse_behaviour_tree_xml
 from skills.errors import ConfigError
 from skills.nodes import NODE_TYPES
 from skills.nodes.base import Number
-from skills.trees import COMPOSITES, DECORATORS, load_tree, load_xml_tree, node_types, structure
+from skills.trees import load_tree, load_xml_tree, node_types, structure
+from skills.trees.check import COMPOSITES, DECORATORS
 
 ROOT = Path(__file__).resolve().parents[1]
 TREES = sorted((ROOT / "trees").glob("*.yaml")) + sorted((ROOT / "trees").glob("*.xml"))
@@ -741,9 +742,9 @@ def test_py_trees_alone_lets_a_bad_constructor_value_pass(tmp_path):
 
 
 def test_strict_logger_turns_py_trees_warnings_into_config_errors(tmp_path, monkeypatch):
-    from skills import trees_xml
+    from skills.trees import xml_tree as xml_loader
 
-    monkeypatch.setattr(trees_xml, "_node", lambda *args: None)  # only py_trees' parser is left
+    monkeypatch.setattr(xml_loader, "build_node", lambda *args: None)  # only py_trees' parser
     path = _write(tmp_path, xml_tree('<Retry num_failures="abc"><Retreat/></Retry>\n'), ".xml")
     with pytest.raises(ConfigError, match=r"tree\.xml:4: py_trees cannot build the tree: .*abc"):
         load_xml_tree(path)

@@ -1,7 +1,8 @@
 """BehaviorTree.CPP XML trees (Groot2's format) to the same py_trees tree as the YAML ones.
 
-The file is checked with the YAML loader's checks first, then built by py_trees' own XML
-parser (``py_trees.parsers.behaviour_tree_xml``), so both formats fail alike and build alike.
+The file is checked with the checks both formats pass (:mod:`skills.trees.check`) first, then
+built by py_trees' own XML parser (``py_trees.parsers.behaviour_tree_xml``), so both formats
+fail alike and build alike.
 """
 
 from __future__ import annotations
@@ -15,13 +16,7 @@ from py_trees.parsers.behaviour_tree_xml import parse_behaviour_tree_xml
 
 from skills.errors import ConfigError
 from skills.nodes import NODE_TYPES
-from skills.trees import (
-    _LOG,
-    _PARSER_ERRORS,
-    _Element,
-    _File,
-    _node,
-)
+from skills.trees.check import LOG, PARSER_ERRORS, Element, File, build_node
 
 
 def _attribute_line(lines: list[str], start: int, name: str) -> int:
@@ -33,7 +28,7 @@ def _attribute_line(lines: list[str], start: int, name: str) -> int:
     return start
 
 
-def _read_xml(f: _File) -> _Element:
+def _read_xml(f: File) -> Element:
     """Parse the file into elements with their lines (ElementTree keeps none)."""
     try:
         data = f.path.read_bytes()
@@ -42,13 +37,13 @@ def _read_xml(f: _File) -> _Element:
     except OSError as exc:
         raise ConfigError(f"{f.path}: cannot read: {exc.strerror or exc}") from None
     parser = expat.ParserCreate(namespace_separator="}")  # as ElementTree, which py_trees uses
-    stack = [_Element("", {}, 0, [])]
+    stack = [Element("", {}, 0, [])]
     lines = data.decode("utf-8", "replace").splitlines()
 
     def start(tag: str, attrs: dict[str, str]) -> None:
         line = parser.CurrentLineNumber
         located = {k: (v, _attribute_line(lines, line, k)) for k, v in attrs.items()}
-        stack.append(_Element(tag, located, line, []))
+        stack.append(Element(tag, located, line, []))
         stack[-2].children.append(stack[-1])
 
     parser.StartElementHandler = start
@@ -62,7 +57,7 @@ def _read_xml(f: _File) -> _Element:
     return stack[0].children[0]
 
 
-def _main_tree(root: _Element, f: _File) -> tuple[str, _Element]:
+def _main_tree(root: Element, f: File) -> tuple[str, Element]:
     if root.tag != "root":
         raise f.error(root.line, f"the top element must be <root>, got <{root.tag}>")
     trees = {}
@@ -100,10 +95,10 @@ def load_xml_tree(path: str | Path) -> py_trees.behaviour.Behaviour:
         ConfigError: ``file:line:`` with the valid choices, for unreadable XML, unknown
             elements, types or ports, and values that do not convert.
     """
-    f = _File(Path(path))
+    f = File(Path(path))
     try:
         main, top = _main_tree(_read_xml(f), f)
-        _node(top, lambda e: e, f, set(), set(), "", False)
+        build_node(top, lambda e: e, f, set(), set(), "", False)
     except RecursionError:
         raise f.error(1, "the tree is nested too deeply") from None
     logger = _ParseLogger()
@@ -111,7 +106,7 @@ def load_xml_tree(path: str | Path) -> py_trees.behaviour.Behaviour:
         root = parse_behaviour_tree_xml(
             str(f.path), main_tree_id=main, node_registry=dict(NODE_TYPES), logger=logger
         )
-    except _PARSER_ERRORS as exc:  # a backstop: the checks above give a line and the choices
+    except PARSER_ERRORS as exc:  # a backstop: the checks above give a line and the choices
         raise f.error(top.line, f"py_trees cannot build the tree: {exc}") from None
     logger.strict = False
     return root
@@ -128,7 +123,7 @@ class _ParseLogger:
         if self.strict and level in ("warning", "error"):
             raise ValueError(msg)
         if not self.strict:
-            getattr(_LOG, level)(msg)
+            getattr(LOG, level)(msg)
 
     def debug(self, msg: str) -> None:
         self._say("debug", msg)

@@ -1,0 +1,133 @@
+"""Skill trees from YAML files (ours), checked and built by :mod:`skills.trees.check`.
+
+A node is its ``type``, an optional ``name``, its ports (a literal, converted to the port's type,
+or a ``{blackboard_key}`` shared between nodes) and, for a composite or decorator, its children;
+a port the tree leaves out falls back to its default or the cell's value. The format:
+``docs/trees.md``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import py_trees
+import yaml
+
+from skills.config import compose
+from skills.nodes import NODE_TYPES
+from skills.trees.check import (
+    DECORATORS,
+    Element,
+    File,
+    build_node,
+    check_keys,
+    check_kind,
+    choices,
+    node_label,
+    node_types,
+)
+from skills.trees.xml_tree import load_xml_tree
+
+
+def _line(node: yaml.Node) -> int:
+    return node.start_mark.line + 1
+
+
+def _mapping(node: yaml.Node, f: File, what: str) -> dict[str, tuple[yaml.Node, yaml.Node]]:
+    if not isinstance(node, yaml.MappingNode):
+        raise f.error(_line(node), f"{what} must be a mapping of keys to values, got {_kind(node)}")
+    out = {}
+    for k, v in node.value:
+        if not isinstance(k, yaml.ScalarNode):
+            raise f.error(_line(k), f"{what}: keys must be plain names")
+        if k.value in out:
+            raise f.error(_line(k), f"{what}: '{k.value}' is given twice")
+        out[k.value] = (k, v)
+    return out
+
+
+def _kind(node: yaml.Node) -> str:
+    if isinstance(node, yaml.SequenceNode):
+        return "an empty list" if not node.value else "a list"
+    if isinstance(node, yaml.MappingNode):
+        return "a mapping"
+    return "nothing" if node.tag.endswith(":null") else f"'{node.value}'"
+
+
+def _text(node: yaml.Node, f: File, what: str) -> str:
+    """Return a scalar's text as written ('' for null): the same text an XML attribute holds."""
+    if isinstance(node, yaml.ScalarNode):
+        return "" if node.tag.endswith(":null") else str(node.value)
+    hint = ""
+    if isinstance(node, yaml.MappingNode) and node.flow_style and len(node.value) == 1:
+        hint = f'; quote a blackboard key: "{{{node.value[0][0].value}}}"'
+    raise f.error(_line(node), f"{what} must be a single value, not {_kind(node)}{hint}")
+
+
+def _yaml_element(node: yaml.Node, f: File) -> Element:
+    """Read a YAML tree node: ``type``, ``name``, its ports or arguments, ``child(ren)``."""
+    items = _mapping(node, f, "a tree node")
+    if "type" not in items:
+        raise f.error(_line(node), f"a tree node needs 'type'; valid: {', '.join(node_types())}")
+    type_node = items.pop("type")[1]
+    kind = _text(type_node, f, "type")
+    check_kind(kind, _line(type_node), f)
+    where = node_label(kind, _text(items["name"][1], f, "name") if "name" in items else None)
+    key, other = ("child", "children") if kind in DECORATORS else ("children", "child")
+    if kind in NODE_TYPES:
+        key = other = ""
+    elif other in items:
+        raise f.error(_line(items[other][0]), f"{where}: use '{key}', not '{other}'")
+    lines = {k: _line(kn) for k, (kn, _) in items.items() if k not in ("name", key)}
+    check_keys(kind, lines, f, where, key)
+    attrs = {k: (_text(v, f, f"{where}: {k}"), _line(v)) for k, (_, v) in items.items() if k != key}
+    if not key:
+        return Element(kind, attrs, _line(type_node), [])
+    if key not in items:
+        what = "one node" if key == "child" else "a list of nodes"
+        raise f.error(_line(node), f"{where}: needs '{key}' ({what})")
+    vnode = items[key][1]
+    if key == "child" and not isinstance(vnode, yaml.MappingNode):
+        raise f.error(_line(vnode), f"{where}: 'child' must be one node, got {_kind(vnode)}")
+    if key == "children" and (not isinstance(vnode, yaml.SequenceNode) or not vnode.value):
+        raise f.error(
+            _line(vnode), f"{where}: 'children' must be a list of nodes, got {_kind(vnode)}"
+        )
+    return Element(kind, attrs, _line(node), [vnode] if key == "child" else vnode.value)
+
+
+def load_tree(path: str | Path) -> py_trees.behaviour.Behaviour:
+    """Build the py_trees tree of a YAML (``.yaml``) or BehaviorTree.CPP XML (``.xml``) file.
+
+    Building reads the file and nothing else, and needs no robot. Clear the blackboard before,
+    not after: the tree's literals are stored on it.
+
+    Args:
+        path: the tree file.
+
+    Returns:
+        The root of the tree, its ports set up; ``tree.setup(...)`` is still to be called.
+
+    Raises:
+        ConfigError: naming file, line and the valid choices.
+    """
+    path = Path(path)
+    if path.suffix.lower() == ".xml":
+        return load_xml_tree(path)
+    doc, _ = compose(path)
+    f = File(path)
+    if doc is None:
+        raise f.error(1, "empty file; a tree file holds 'tree:' and its nodes")
+    top = _mapping(doc, f, "a tree file")
+    for key, (knode, vnode) in top.items():
+        if key not in ("tree", "description"):
+            valid = choices(key, ["tree", "description"])
+            raise f.error(_line(knode), f"unknown key '{key}'{valid}")
+        if key == "description":
+            _text(vnode, f, key)
+    if "tree" not in top:
+        raise f.error(_line(doc), "a tree file needs 'tree:'")
+    try:
+        return build_node(top["tree"][1], lambda n: _yaml_element(n, f), f, set(), set(), "", True)
+    except RecursionError:
+        raise f.error(1, "the tree is nested too deeply") from None
