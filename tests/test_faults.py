@@ -17,7 +17,7 @@ TREE = Path(__file__).resolve().parents[1] / "trees" / "insert.yaml"
 
 
 def _run(cell, faults, tmp_path, seed=0):
-    from skills.insertion import run_insertion
+    from skills.apps.insertion import run_insertion
 
     result = run_insertion(with_faults(cell, faults), TREE, seed, tmp_path)
     text = (Path(result.run_dir) / "log.jsonl").read_text()
@@ -57,7 +57,7 @@ def test_with_the_slot_occluded_the_robot_never_claims_a_part_it_did_not_seat(
 
     from skills.robot.mujoco import MujocoRobot
     from skills.sim.faults import OCCLUDER_DEPTH
-    from skills.teach import load_teach
+    from skills.teach_data import load_teach
 
     cell = with_faults(ram_cell, ["slot_occluded=true"])
     with MujocoRobot(cell, np.random.default_rng(0), model=ram_model, faults=True) as robot:
@@ -76,10 +76,10 @@ def test_the_fine_insert_without_a_camera_names_it_when_it_gives_up(ram_cell):
     import numpy as np
     import py_trees
 
+    from skills.apps.runner import tick_until_done
     from skills.nodes import ResidualRLFineInsert
     from skills.robot.mujoco import MujocoRobot
-    from skills.runner import tick_until_done
-    from skills.teach import load_teach
+    from skills.teach_data import load_teach
 
     cell = with_faults(ram_cell, ["camera_dropout=1"])
     teach = load_teach(ram_cell)
@@ -92,7 +92,7 @@ def test_the_fine_insert_without_a_camera_names_it_when_it_gives_up(ram_cell):
     with MujocoRobot(cell, np.random.default_rng(0), board_pose=board, faults=True) as robot:
         robot.reset_to_pose(teach.T_detailed)
         setup = {"cell": cell, "rng": np.random.default_rng(0), "teach": teach}
-        from skills.insertion import choose_policy
+        from skills.apps.insertion import choose_policy
 
         setup["policy"] = choose_policy(cell, None)
         status, _ = tick_until_done(node, robot, setup, cap=60.0)
@@ -184,7 +184,7 @@ def test_a_part_that_cannot_go_in_ends_held_with_the_reason(ram_cell, tmp_path, 
 
 
 def test_only_pushes_stopped_in_a_row_at_one_depth_inside_the_slot_are_called_stuck(ram_cell):
-    from skills.training import fine_insert_node
+    from skills.apps.training import fine_insert_node
 
     node = fine_insert_node(10)
     node.setup(robot=1, cell=ram_cell, rng=1, teach=1, policy=1)

@@ -152,7 +152,7 @@ def test_the_server_killed_mid_motion_ends_in_a_failure(franky, ram_cell):
 
 
 def _motion_phases(robot, cell, teach):
-    from skills.runner import run_tree
+    from skills.apps.runner import run_tree
     from skills.trees import load_tree, motion_phases
 
     py_trees.blackboard.Blackboard.clear()
@@ -167,7 +167,7 @@ def test_the_insertion_trees_motion_phases_run_the_same_on_both_backends(
 ):
     from skills.robot.franka import FrankaRobot
     from skills.robot.mujoco import MujocoRobot
-    from skills.teach import load_teach
+    from skills.teach_data import load_teach
 
     teach = load_teach(ram_cell)
     with MujocoRobot(ram_cell, np.random.default_rng(0), model=ram_model) as sim:
@@ -196,11 +196,11 @@ def test_no_robot_at_the_address_is_one_clear_error(ram_cell):
 
 
 def test_teach_and_pbvs_run_through_the_franka_backend_and_its_camera(franky, ram_cell, tmp_path):
+    from skills.apps.runner import run_tree
+    from skills.apps.teach import teach_on_franka
     from skills.robot.franka import FrankaRobot
-    from skills.runner import run_tree
-    from skills.sim.scene_camera import SceneCamera
-    from skills.teach import load_teach
-    from skills.teach_run import teach_on_franka
+    from skills.robot.scene_camera import SceneCamera
+    from skills.teach_data import load_teach
     from skills.trees import load_tree
 
     teach_on_franka(ram_cell, franky.host, "scene", tmp_path / "teach", force=False)
@@ -224,9 +224,9 @@ def test_teach_and_pbvs_run_through_the_franka_backend_and_its_camera(franky, ra
 def test_a_lost_robot_fails_the_running_node_with_the_reason(franky, ram_cell):
     import threading
 
+    from skills.apps.runner import run_tree
     from skills.robot.franka import FrankaRobot
-    from skills.runner import run_tree
-    from skills.teach import load_teach
+    from skills.teach_data import load_teach
     from skills.trees import load_tree, motion_phases
 
     py_trees.blackboard.Blackboard.clear()

@@ -6,9 +6,9 @@ import json
 
 import pytest
 
-from skills.insertion import run_insertion
-from skills.teach import load_teach
-from skills.teach_run import teach_in_simulation
+from skills.apps.insertion import run_insertion
+from skills.apps.teach import teach_in_simulation
+from skills.teach_data import load_teach
 from tests.conftest import ROOT
 
 

@@ -10,7 +10,8 @@ import pytest
 from py_trees.common import Status
 from py_trees.ports import CONST_PREFIX
 
-from skills.insertion import draw_board_pose
+from skills.apps.insertion import draw_board_pose
+from skills.apps.runner import tick_until_done
 from skills.nodes import (
     DirectInsert,
     InvestigativePress,
@@ -25,12 +26,12 @@ from skills.nodes import (
 )
 from skills.nodes.poses import taught_pose
 from skills.rl.qtable import hand_made_table, new_table
-from skills.robot.interface import MotionStatus, RGBDFrame
+from skills.robot.interface import MotionStatus
 from skills.robot.mujoco import MujocoRobot
-from skills.runner import tick_until_done
 from skills.sim import uncertainty
-from skills.teach import load_teach
+from skills.teach_data import load_teach
 from skills.transforms import inverse, pose_matrix, rotvec
+from skills.vision.frames import RGBDFrame
 
 TICK = 0.02  # [s] the tree's period
 POSE_ATOL = 0.002  # [m] a move's end against its goal (the arm's friction leaves ~0.3-1 mm)

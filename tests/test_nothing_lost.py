@@ -37,9 +37,9 @@ def _wait_for(predicate, limit: float, proc: subprocess.Popen) -> None:
 
 
 def test_training_killed_with_sigkill_resumes_to_the_uninterrupted_policy(ram_cell, tmp_path):
-    from skills import training
+    from skills.apps import training
     from skills.rl.qtable import load_policy
-    from skills.teach import load_teach
+    from skills.teach_data import load_teach
 
     out = tmp_path / "policy.json"
     checkpoint = out.with_suffix(".checkpoint.json")
@@ -73,7 +73,7 @@ def test_training_killed_with_sigkill_resumes_to_the_uninterrupted_policy(ram_ce
 
 
 def test_a_run_log_is_readable_up_to_the_moment_its_run_was_killed(tmp_path):
-    from skills.plots import _read_log
+    from skills.apps.plots import _read_log
 
     proc = _start(["tools/run.py", "trees/insert.yaml", "--quiet", "--runs", str(tmp_path)])
 

@@ -7,13 +7,13 @@ import json
 import numpy as np
 import pytest
 
-from skills import training
+from skills.apps import training
 from skills.errors import ConfigError
 from skills.rl.actions import N_ACTIONS, action_vector
 from skills.rl.encoding import N_STATES, belief, encode, index, state_of
 from skills.rl.qtable import hand_made_table, load_policy, new_table, save_policy
 from skills.rl.residual import combine, reward, visual_action
-from skills.teach import load_teach
+from skills.teach_data import load_teach
 
 
 @pytest.mark.parametrize(

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 
 def test_a_short_soak_repeats_its_first_trial_last_and_reads_memory(ram_cell):
-    from skills.bench import bench_soak
+    from skills.apps.bench import bench_soak
 
     seen = []
     figures = bench_soak(ram_cell, trials=3, progress=lambda *a: seen.append(a))

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from skills import studies
+from skills.apps import studies
 
 
 def test_trial_seeds_are_distinct_and_depend_only_on_their_coordinates():
@@ -54,7 +54,7 @@ def test_the_summary_counts_the_trials_whose_true_force_passed_the_limit():
 
 
 def test_the_no_vision_and_no_rl_rows_turn_the_cells_schedule_off(ram_cell):
-    from skills.training import fine_insert_node
+    from skills.apps.training import fine_insert_node
 
     assert ram_cell.rl.alpha_far is not None  # the shipped cell schedules alpha
     for row, alpha in (("no_rl", 0.0), ("no_vision", 1.0)):

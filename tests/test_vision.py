@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from skills.errors import VisionError
-from skills.robot.interface import RGBDFrame
 from skills.transforms import inverse, make_transform, pose_matrix, rotvec, rotvec_matrix
 from skills.vision import (
     Features,
@@ -26,6 +25,7 @@ from skills.vision import (
     ransac_rigid,
     visual_error,
 )
+from skills.vision.frames import RGBDFrame
 from skills.vision.pbvs import inlier_threshold
 
 EXACT_ATOL = 1e-9  # [m, rad] noise-free fits

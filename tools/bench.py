@@ -13,7 +13,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from skills.cli import positive_float, positive_int  # noqa: E402
+from skills.apps.cli import positive_float, positive_int  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -45,8 +45,8 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.host and args.what != "franka":
         parser.error("only franka takes --host")
-    from skills.bench import bench_franka, bench_robot, bench_vision
-    from skills.cli import load_cell_or_report, note_first_compile
+    from skills.apps.bench import bench_franka, bench_robot, bench_vision
+    from skills.apps.cli import load_cell_or_report, note_first_compile
 
     cell = load_cell_or_report(args.cell)
     if cell is None:
@@ -55,7 +55,7 @@ def main(argv=None) -> int:
     if args.what == "vision":
         figures = bench_vision(cell)
     elif args.what == "soak":
-        from skills.bench import bench_soak
+        from skills.apps.bench import bench_soak
 
         def progress(done, total, success, wall):
             print(
@@ -91,6 +91,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    from skills.cli import guarded
+    from skills.apps.cli import guarded
 
     raise SystemExit(guarded(main))

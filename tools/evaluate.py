@@ -11,7 +11,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from skills.cli import non_negative_int  # noqa: E402
+from skills.apps.cli import non_negative_int  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -27,10 +27,10 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.trials < 1 or args.workers < 1:
         parser.error("--trials and --workers must be positive")
-    from skills import studies
-    from skills.cli import load_cell_or_report, note_first_compile
+    from skills.apps import studies
+    from skills.apps.cli import load_cell_or_report, note_first_compile
     from skills.errors import SkillsError
-    from skills.teach import load_teach
+    from skills.teach_data import load_teach
 
     cell = load_cell_or_report(args.cell)
     if cell is None:
@@ -64,6 +64,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    from skills.cli import guarded
+    from skills.apps.cli import guarded
 
     raise SystemExit(guarded(main))

@@ -14,7 +14,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from skills.cli import non_negative_int  # noqa: E402
+from skills.apps.cli import non_negative_int  # noqa: E402
 
 
 def _args(argv):
@@ -84,7 +84,7 @@ def _args(argv):
 
 def main(argv=None) -> int:
     args = _args(argv)
-    from skills.cli import load_cell_or_report, note_first_compile
+    from skills.apps.cli import load_cell_or_report, note_first_compile
 
     cell = load_cell_or_report(args.cell)
     if cell is None:
@@ -111,7 +111,7 @@ def main(argv=None) -> int:
 
 def _shower(args):
     """What draws the tree as it ticks (nothing with --quiet)."""
-    from skills.display import tree_text
+    from skills.apps.display import tree_text
 
     def show(root):
         if not args.quiet:
@@ -121,8 +121,8 @@ def _shower(args):
 
 
 def _franka(cell, args) -> int:
+    from skills.apps.hardware import run_on_franka
     from skills.errors import SkillsError
-    from skills.hardware import run_on_franka
 
     show = _shower(args)
 
@@ -160,8 +160,8 @@ def _franka(cell, args) -> int:
 
 
 def _tree(cell, args) -> int:
+    from skills.apps.insertion import run_insertion
     from skills.errors import SkillsError
-    from skills.insertion import run_insertion
 
     show = _shower(args)
 
@@ -221,7 +221,7 @@ def _tree(cell, args) -> int:
 def _demo(cell, args) -> int:
     import numpy as np
 
-    from skills.demo import run_robot_demo, save_picture
+    from skills.apps.demo import run_robot_demo, save_picture
     from skills.robot.mujoco import MujocoRobot
 
     with MujocoRobot(cell, np.random.default_rng(args.seed)) as robot:
@@ -251,6 +251,6 @@ def _demo(cell, args) -> int:
 
 
 if __name__ == "__main__":
-    from skills.cli import guarded
+    from skills.apps.cli import guarded
 
     raise SystemExit(guarded(main))

@@ -12,7 +12,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from skills.cli import non_negative_int  # noqa: E402
+from skills.apps.cli import non_negative_int  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -41,9 +41,9 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if (args.robot == "franka") != bool(args.host):
         parser.error("--robot franka needs --host ADDRESS, and only it takes --host")
-    from skills.cli import load_cell_or_report, note_first_compile
+    from skills.apps.cli import load_cell_or_report, note_first_compile
     from skills.errors import RobotError, SkillsError
-    from skills.teach import teach_folder
+    from skills.teach_data import teach_folder
 
     cell = load_cell_or_report(args.cell)
     if cell is None:
@@ -54,7 +54,7 @@ def main(argv=None) -> int:
         return 2
     note_first_compile(real_arm=args.robot == "franka")
     try:
-        from skills.teach_run import teach_in_simulation, teach_on_franka
+        from skills.apps.teach import teach_in_simulation, teach_on_franka
 
         if args.robot == "franka":
             saved, summary = teach_on_franka(cell, args.host, args.camera, folder, args.force)
@@ -72,6 +72,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    from skills.cli import guarded
+    from skills.apps.cli import guarded
 
     raise SystemExit(guarded(main))

@@ -10,7 +10,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from skills.cli import non_negative_int  # noqa: E402
+from skills.apps.cli import non_negative_int  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -40,9 +40,9 @@ def main(argv=None) -> int:
         parser.error("--episodes, --max-steps and --workers must be positive")
     if args.out is not None and args.out.is_dir():
         parser.error(f"--out {args.out} is a folder; give the policy file's name (.json)")
-    from skills.cli import load_cell_or_report, note_first_compile
+    from skills.apps.cli import load_cell_or_report, note_first_compile
+    from skills.apps.training_report import train_and_save
     from skills.errors import SkillsError
-    from skills.training_report import train_and_save
 
     cell = load_cell_or_report(args.cell)
     if cell is None:
@@ -67,6 +67,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    from skills.cli import guarded
+    from skills.apps.cli import guarded
 
     raise SystemExit(guarded(main))

@@ -8,9 +8,8 @@ from py_trees.ports import PortInformation
 
 from skills.errors import VisionError
 from skills.nodes.base import CAMERA_RETRIES, SkillNode, integer, number, running
-from skills.teach import masked_keyframe
 from skills.transforms import inverse, make_transform, rotvec, rotvec_matrix
-from skills.vision.pbvs import ee_error_from_camera, locate
+from skills.vision.pbvs import ee_error_from_camera, locate, masked_keyframe
 
 SERVO_SPEED = 0.05  # [m/s] each PBVS step, in free space
 

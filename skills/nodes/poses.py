@@ -9,7 +9,7 @@ import numpy as np
 from py_trees.ports import PortInformation
 
 from skills.cell import Cell
-from skills.teach import TeachData
+from skills.teach_data import TeachData
 
 POSE_NAMES = ("global_view", "detailed_view", "seated")
 PoseName = enum.Enum("PoseName", {name: name for name in POSE_NAMES})

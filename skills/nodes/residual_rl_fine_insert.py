@@ -23,9 +23,8 @@ from skills.rl.actions import NAMES, action_vector
 from skills.rl.encoding import belief, encode
 from skills.rl.qtable import as_policy
 from skills.rl.residual import combine, reward, visual_action
-from skills.teach import masked_keyframe
 from skills.transforms import inverse, make_transform, rotvec, rotvec_matrix
-from skills.vision.pbvs import ee_error_from_camera, locate
+from skills.vision.pbvs import ee_error_from_camera, locate, masked_keyframe
 
 STEP_SPEED = 0.02  # [m/s] moves in contact
 MAX_STEP = 0.004  # [m] no single step moves further (a bad fit never becomes a wild motion)

@@ -6,7 +6,7 @@ from py_trees.common import Status
 from py_trees.ports import PortInformation
 
 from skills.nodes.base import SkillNode
-from skills.robot.interface import RGBDFrame
+from skills.vision.frames import RGBDFrame
 
 SETTLE = 0.3  # [s] let the arm come to rest before the picture
 

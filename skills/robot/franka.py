@@ -36,7 +36,8 @@ from skills.control import fr3, servo
 from skills.errors import RobotError
 from skills.robot import franka_loop as fl
 from skills.robot.commands import ImpedanceCommands
-from skills.robot.interface import Camera, MotionResult, MotionStatus, RGBDFrame, RobotState
+from skills.robot.interface import MotionResult, MotionStatus, RobotState
+from skills.vision.frames import Camera, RGBDFrame
 
 LATE_AFTER = 0.002  # [s] a tick later than this after the last one is late
 STALL_AFTER = 0.05  # [s] a tick this long ends the session (a real robot aborts at ~20 ms)
@@ -77,7 +78,7 @@ class FrankaRobot(ImpedanceCommands):
         host: the robot's (or franky-sim's) address.
         stall_after: watchdog limit [s] on one tick's work (state in to command out).
         late_after: a tick later than this [s] after the one before counts as late.
-        camera: the eye-in-hand camera (:class:`~skills.robot.interface.Camera`), if any.
+        camera: the eye-in-hand camera (:class:`~skills.vision.frames.Camera`), if any.
     """
 
     def __init__(

@@ -13,6 +13,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from skills.vision.frames import RGBDFrame
+
 
 class MotionStatus(enum.Enum):
     """Where the last command stands."""
@@ -49,32 +51,6 @@ class MotionResult:
     duration: float = 0.0  # [s]
     travel: float = 0.0  # [m] along the press axis (press only)
     wrench_ee: np.ndarray = field(default_factory=lambda: np.zeros(6))  # at the end
-
-
-@dataclass(frozen=True)
-class RGBDFrame:
-    """One camera frame: colour, depth in metres (0 = no depth), intrinsics and mount."""
-
-    rgb: np.ndarray  # HxWx3 uint8
-    depth: np.ndarray  # HxW float32 [m]
-    K: np.ndarray  # 3x3 intrinsics the camera was calibrated with
-    T_cam_ee: np.ndarray  # 4x4 calibrated camera optical frame in the EE frame
-    pose_ee_in_base: np.ndarray  # 4x4 EE pose when the frame was taken
-    time: float  # [s]
-
-
-@runtime_checkable
-class Camera(Protocol):
-    """An eye-in-hand RGB-D camera: the simulated one (:class:`skills.sim.camera.SimCamera`) or
-    a RealSense (:class:`skills.robot.realsense.RealSenseCamera`)."""
-
-    def capture(self, pose_ee_in_base: np.ndarray, time: float) -> RGBDFrame:
-        """Return a frame, stamped with the EE pose and robot time it was taken at."""
-        ...
-
-    def close(self) -> None:
-        """Release the device."""
-        ...
 
 
 @runtime_checkable

@@ -24,11 +24,12 @@ from skills.control.model import ArmModel, Payload
 from skills.control.wrench import lowpass_gain, new_observer, reset_observer
 from skills.robot import mujoco_loop as loop
 from skills.robot.commands import ImpedanceCommands
-from skills.robot.interface import RGBDFrame, RobotState
+from skills.robot.interface import RobotState
 from skills.sim import uncertainty
 from skills.sim.camera import SimCamera
 from skills.sim.scene import build_model, hand_payload
 from skills.transforms import make_transform
+from skills.vision.frames import RGBDFrame
 
 NOISE_BLOCK = 1000  # ticks of sensor noise drawn at once
 _MJ_STEP = loop.mj_step_function()
@@ -62,7 +63,7 @@ class MujocoRobot(ImpedanceCommands):
         hidden: this robot's calibration and model errors; default drawn from ``rng``. Teach
             and run on one physical robot share them (:func:`skills.sim.uncertainty.robot`).
         faults: inject the cell's ``faults:`` (camera, wrench, the wrong part, a jam); only a
-            run of a tree asks for them (:func:`skills.insertion.run_insertion`). The wrong
+            run of a tree asks for them (:func:`skills.apps.insertion.run_insertion`). The wrong
             part and a jam are built into the model, so they need ``model`` left out.
     """
 

@@ -15,8 +15,8 @@ import numpy as np
 
 from skills.cell import Cell
 from skills.errors import RobotError
-from skills.robot.interface import RGBDFrame
 from skills.sim.camera import intrinsics
+from skills.vision.frames import RGBDFrame
 
 FPS = 30
 WAIT_MS = 2000  # a frame later than this is a camera fault

@@ -7,10 +7,10 @@ import mujoco
 import numpy as np
 
 from skills.cell import Cell, Faults
-from skills.robot.interface import RGBDFrame
 from skills.sim.faults import apply as apply_faults
 from skills.sim.faults import slot_box
 from skills.sim.uncertainty import Realisation
+from skills.vision.frames import RGBDFrame
 
 FAULT_SEED = 20261215  # the injected faults' own random stream
 

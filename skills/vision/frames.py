@@ -1,6 +1,10 @@
-"""Whether a camera frame can be used at all, before any matching."""
+"""Camera frames: the RGB-D frame record, the eye-in-hand camera protocol, and whether a frame
+can be used at all, before any matching."""
 
 from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -8,7 +12,33 @@ BLANK_STD = 2.0  # grey levels: a frame flatter than this shows nothing
 MIN_DEPTH = 0.2  # share of pixels with depth below which a frame cannot be located
 
 
-def frame_problem(frame) -> str:
+@dataclass(frozen=True)
+class RGBDFrame:
+    """One camera frame: colour, depth in metres (0 = no depth), intrinsics and mount."""
+
+    rgb: np.ndarray  # HxWx3 uint8
+    depth: np.ndarray  # HxW float32 [m]
+    K: np.ndarray  # 3x3 intrinsics the camera was calibrated with
+    T_cam_ee: np.ndarray  # 4x4 calibrated camera optical frame in the EE frame
+    pose_ee_in_base: np.ndarray  # 4x4 EE pose when the frame was taken
+    time: float  # [s]
+
+
+@runtime_checkable
+class Camera(Protocol):
+    """An eye-in-hand RGB-D camera: the simulated one (:class:`skills.sim.camera.SimCamera`) or
+    a RealSense (:class:`skills.robot.realsense.RealSenseCamera`)."""
+
+    def capture(self, pose_ee_in_base: np.ndarray, time: float) -> RGBDFrame:
+        """Return a frame, stamped with the EE pose and robot time it was taken at."""
+        ...
+
+    def close(self) -> None:
+        """Release the device."""
+        ...
+
+
+def frame_problem(frame: RGBDFrame) -> str:
     """Say what makes ``frame`` unusable (black, saturated, blank, without depth), or ''."""
     rgb = np.asarray(frame.rgb)
     if rgb.std() < BLANK_STD:

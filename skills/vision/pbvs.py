@@ -13,9 +13,9 @@ from typing import NamedTuple
 import numpy as np
 
 from skills.errors import VisionError
-from skills.robot.interface import RGBDFrame
 from skills.transforms import inverse, rotvec
 from skills.vision.features import Features, detect, gray, match
+from skills.vision.frames import RGBDFrame
 from skills.vision.geometry import RigidFit, back_project, ransac_rigid
 
 # Matches that must agree on one rigid motion. 20 pairs of ~1 mm noise already fix the
@@ -266,3 +266,12 @@ def ee_error_from_camera(T_cstar_c: np.ndarray, T_cam_ee: np.ndarray) -> np.ndar
         4x4 pose of the current EE frame in the taught EE frame.
     """
     return T_cam_ee @ T_cstar_c @ inverse(T_cam_ee)
+
+
+def masked_keyframe(frame: RGBDFrame, mask: np.ndarray, name: str = "taught"):
+    """Return the vision keyframe of a taught frame without features on the tool mask."""
+    kf = keyframe(frame, name)
+    uv = np.rint(kf.features.points).astype(int)
+    h, w = mask.shape
+    inside = mask[np.clip(uv[:, 1], 0, h - 1), np.clip(uv[:, 0], 0, w - 1)]
+    return Keyframe(kf.features, kf.points, kf.has_depth & ~inside)

@@ -4,16 +4,19 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import cv2
 import numpy as np
 import py_trees
 
+from skills.apps.runner import run_tree
 from skills.cell import Cell
 from skills.errors import SkillsError
+from skills.nodes import MoveToPose, TeachCapture
 from skills.nodes.poses import taught_pose
 from skills.robot.mujoco import MujocoRobot
-from skills.runner import run_tree
 from skills.sim import uncertainty
-from skills.teach import TeachData, features_picture, now, save_teach, teach_tree
+from skills.teach_data import TeachData, now, save_teach
+from skills.vision.features import detect
 
 
 def teach_in_simulation(cell: Cell, seed: int, folder: Path, force: bool) -> tuple[Path, str]:
@@ -37,7 +40,7 @@ def teach_on_franka(
     cell: Cell, host: str, camera: str, folder: Path, force: bool
 ) -> tuple[Path, str]:
     """Teach ``cell`` on the Franka at ``host`` with its wrist ``camera`` (``realsense``, or
-    ``scene`` for franky-sim: :func:`skills.hardware.open_camera`).
+    ``scene`` for franky-sim: :func:`skills.apps.hardware.open_camera`).
 
     The board must be at the cell's ``board.pose``; the seated pose is the cell's nominal one
     (the slot's pose on the board, from the cell file).
@@ -45,7 +48,7 @@ def teach_on_franka(
     Raises:
         SkillsError: no robot or camera, or a view could not be captured.
     """
-    from skills.hardware import franka_with_camera
+    from skills.apps.hardware import franka_with_camera
 
     if camera == "none":
         raise SkillsError("teaching needs a camera: --camera realsense (or scene on franky-sim)")
@@ -82,3 +85,36 @@ def _save(cell, frames, made_on, seed, folder, force, took) -> tuple[Path, str]:
         f"({t[0]:.1f}, {t[1]:.1f}, {t[2]:.1f}) mm; {took}"
     )
     return saved, summary
+
+
+def features_picture(data: TeachData) -> bytes:
+    """Return a PNG of both taught images with the ORB features the skill will match."""
+    panels = []
+    for name, frame in (("global", data.global_frame), ("detailed", data.detailed_frame)):
+        image = np.ascontiguousarray(frame.rgb.copy())
+        mask = data.tool_mask
+        image[mask] = (0.5 * image[mask] + [90, 0, 90]).astype(np.uint8)
+        points = detect(frame.rgb).points
+        for u, v in np.rint(points).astype(int):
+            cv2.circle(image, (int(u), int(v)), 3, (255, 210, 0), 1, cv2.LINE_AA)
+        text = f"{name}: {len(points)} features (purple, no depth: ignored)"
+        cv2.putText(image, text, (10, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (255, 255, 255), 2)
+        panels.append(image)
+    ok, png = cv2.imencode(".png", np.concatenate(panels, axis=1)[..., ::-1])
+    if not ok:
+        raise RuntimeError("could not encode the features picture")
+    return png.tobytes()
+
+
+def teach_tree():
+    """Return the tree that captures both views (nominal poses on the robot's own measurement)."""
+    nodes = []
+    for view, pose in (("global", "global_view"), ("detailed", "detailed_view")):
+        move = MoveToPose(name=f"go to the {view} view")
+        move.setup_ports({"pose": f"/__const_{pose}"})
+        capture = TeachCapture(name=f"capture the {view} view")
+        capture.setup_ports({"view": f"/__const_{view}", "frame": f"/teach/{view}"})
+        nodes += [move, capture]
+    root = py_trees.composites.Sequence(name="teach", memory=True)
+    root.add_children(nodes)
+    return root

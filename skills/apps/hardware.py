@@ -15,10 +15,10 @@ from pathlib import Path
 import numpy as np
 import py_trees
 
+from skills.apps.runner import JsonLog, run_tree
 from skills.cell import Cell
 from skills.files import write_json_atomic
-from skills.runner import JsonLog, run_tree
-from skills.teach import load_teach
+from skills.teach_data import load_teach
 from skills.trees import load_tree, motion_phases
 
 
@@ -48,7 +48,7 @@ def open_camera(cell: Cell, camera: str):
 
         return RealSenseCamera(cell)
     if camera == "scene":
-        from skills.sim.scene_camera import SceneCamera
+        from skills.robot.scene_camera import SceneCamera
 
         return SceneCamera(cell)
     return None
@@ -93,7 +93,7 @@ def run_on_franka(
     Raises:
         SkillsError: bad tree, missing teach data or policy, no robot or camera at the address.
     """
-    from skills.insertion import choose_policy
+    from skills.apps.insertion import choose_policy
 
     teach = load_teach(cell, teach_dir)
     table = None if motion_only else choose_policy(cell, policy)
@@ -130,7 +130,7 @@ def run_on_franka(
         str(run_dir),
     )
     write_json_atomic(run_dir / "summary.json", asdict(outcome))
-    from skills.plots import plot_tree, plot_wrench
+    from skills.apps.plots import plot_tree, plot_wrench
 
     plot_wrench(run_dir / "log.jsonl", run_dir / "wrench.png", cell)
     plot_tree(root, run_dir / "tree.png")

@@ -14,13 +14,14 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from skills.cell import Cell
 from skills.errors import ConfigError
 from skills.files import replace_folder, write_atomic, write_json_atomic
-from skills.robot.interface import RGBDFrame
 from skills.transforms import inverse
+from skills.vision.frames import RGBDFrame
 
 FORMAT = "skills.teach"
 VERSION = 1
@@ -68,8 +69,6 @@ class TeachData:
         a, b = self.global_frame.depth, self.detailed_frame.depth
         near = (a > 0) & (b > 0) & (a < TOOL_RANGE) & (b < TOOL_RANGE)
         mask = near & (np.abs(a - b) < TOOL_DEPTH_MATCH)
-        import cv2
-
         kernel = np.ones((2 * TOOL_MARGIN_PX + 1,) * 2, np.uint8)
         return cv2.dilate(mask.astype(np.uint8), kernel).astype(bool)
 
@@ -190,55 +189,3 @@ def load_teach(cell: Cell, folder: Path | None = None) -> TeachData:
 def now() -> str:
     """Return the current time, ISO 8601, seconds."""
     return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
-
-
-def features_picture(data: TeachData) -> bytes:
-    """Return a PNG of both taught images with the ORB features the skill will match."""
-    import cv2
-
-    from skills.vision.features import detect
-
-    panels = []
-    for name, frame in (("global", data.global_frame), ("detailed", data.detailed_frame)):
-        image = np.ascontiguousarray(frame.rgb.copy())
-        mask = data.tool_mask
-        image[mask] = (0.5 * image[mask] + [90, 0, 90]).astype(np.uint8)
-        points = detect(frame.rgb).points
-        for u, v in np.rint(points).astype(int):
-            cv2.circle(image, (int(u), int(v)), 3, (255, 210, 0), 1, cv2.LINE_AA)
-        text = f"{name}: {len(points)} features (purple, no depth: ignored)"
-        cv2.putText(image, text, (10, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (255, 255, 255), 2)
-        panels.append(image)
-    ok, png = cv2.imencode(".png", np.concatenate(panels, axis=1)[..., ::-1])
-    if not ok:
-        raise RuntimeError("could not encode the features picture")
-    return png.tobytes()
-
-
-def teach_tree():
-    """Return the tree that captures both views (nominal poses on the robot's own measurement)."""
-    import py_trees
-
-    from skills.nodes import MoveToPose, TeachCapture
-
-    nodes = []
-    for view, pose in (("global", "global_view"), ("detailed", "detailed_view")):
-        move = MoveToPose(name=f"go to the {view} view")
-        move.setup_ports({"pose": f"/__const_{pose}"})
-        capture = TeachCapture(name=f"capture the {view} view")
-        capture.setup_ports({"view": f"/__const_{view}", "frame": f"/teach/{view}"})
-        nodes += [move, capture]
-    root = py_trees.composites.Sequence(name="teach", memory=True)
-    root.add_children(nodes)
-    return root
-
-
-def masked_keyframe(frame: RGBDFrame, mask: np.ndarray, name: str = "taught"):
-    """Return the vision keyframe of a taught frame without features on the tool mask."""
-    from skills.vision.pbvs import Keyframe, keyframe
-
-    kf = keyframe(frame, name)
-    uv = np.rint(kf.features.points).astype(int)
-    h, w = mask.shape
-    inside = mask[np.clip(uv[:, 1], 0, h - 1), np.clip(uv[:, 0], 0, w - 1)]
-    return Keyframe(kf.features, kf.points, kf.has_depth & ~inside)

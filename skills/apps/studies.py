@@ -21,6 +21,7 @@ import numpy as np
 import py_trees
 from py_trees.common import Status
 
+from skills import resources
 from skills.cell import Cell
 from skills.files import save_figure_atomic, write_atomic
 
@@ -89,11 +90,11 @@ class _Worker:
     """One process's robot and runtime objects, reused across its trials."""
 
     def __init__(self, cell_path: str, policy: str | None, study: str, seed: int):
+        from skills.apps.insertion import choose_policy
         from skills.cell import load_cell
-        from skills.insertion import choose_policy
         from skills.robot.mujoco import MujocoRobot
         from skills.sim import uncertainty
-        from skills.teach import load_teach
+        from skills.teach_data import load_teach
 
         self.cell = load_cell(cell_path)
         self.teach = load_teach(self.cell)
@@ -118,7 +119,7 @@ class _Worker:
         return self._comparison(row, board, trial, rng)
 
     def _ablation(self, row: str, trial: int, rng: np.random.Generator) -> Trial:
-        from skills.training import fine_insert_node, initial_offset
+        from skills.apps.training import fine_insert_node, initial_offset
         from skills.transforms import pose_matrix
 
         cell, robot = self.cell, self.robot
@@ -134,7 +135,7 @@ class _Worker:
         return self._record(row, "-", trial, rng, status, sim_s, node.feedback_message)
 
     def _comparison(self, row, board, trial, rng) -> Trial:
-        from skills.insertion import draw_board_pose
+        from skills.apps.insertion import draw_board_pose
         from skills.trees import load_tree
 
         robot = self.robot
@@ -147,17 +148,15 @@ class _Worker:
         robot.new_pick(rng)
         robot.reset(np.array(cell.home_q))
         py_trees.blackboard.Blackboard.clear()
-        root_dir = Path(__file__).resolve().parents[1] / "trees"
-        path = root_dir / "insert.yaml" if row == "full" else root_dir / "baselines" / f"{row}.yaml"
-        root = load_tree(path)
+        root = load_tree(resources.tree("insert" if row == "full" else f"baselines/{row}"))
         status, sim_s = _tick(root, robot, cell, rng, self.teach, self.table)
-        from skills.runner import _failure_message
+        from skills.apps.runner import _failure_message
 
         reason = "" if status is Status.SUCCESS else _failure_message(root)
         return self._record(row, board, trial, rng, status, sim_s, reason)
 
     def _record(self, row, board, trial, rng, status, sim_s, reason) -> Trial:
-        from skills.runner import attempt_counts
+        from skills.apps.runner import attempt_counts
 
         steps, presses = attempt_counts()
         truth = self.robot.truth()
@@ -178,7 +177,7 @@ class _Worker:
 
 
 def _tick(root, robot, cell, rng, teach, table) -> tuple[Status, float]:
-    from skills.runner import tick_until_done
+    from skills.apps.runner import tick_until_done
 
     setup = {"cell": cell, "rng": rng, "teach": teach, "policy": table}
     return tick_until_done(root, robot, setup, TRIAL_CAP, TICK)

@@ -14,7 +14,7 @@ import dataclasses
 import numpy as np
 
 from skills.cell import Cell
-from skills.robot.interface import RGBDFrame
+from skills.vision.frames import RGBDFrame
 
 
 class SceneCamera:

@@ -9,6 +9,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from skills import resources
 from skills.cell import Cell
 from skills.robot.mujoco import MujocoRobot
 
@@ -255,10 +256,10 @@ def _rss_mb() -> float:
     return pages * os.sysconf("SC_PAGE_SIZE") / 1e6
 
 
-TREE = Path(__file__).resolve().parents[1] / "trees" / "insert.yaml"
+TREE = "insert"  # the shipped tree (skills.resources)
 
 
-def bench_soak(cell: Cell, trials: int = 1000, tree: Path = TREE, progress=None):
+def bench_soak(cell: Cell, trials: int = 1000, tree: Path | str = TREE, progress=None):
     """Run ``trials`` insertions one after the other in this process, as tools/run.py runs one
     (a fresh simulated cell, the tree, a run folder with its log and plots), and return the
     figures of ``tools/bench.py soak``.
@@ -273,14 +274,14 @@ def bench_soak(cell: Cell, trials: int = 1000, tree: Path = TREE, progress=None)
     import shutil
     import tempfile
 
-    from skills.insertion import run_insertion
+    from skills.apps.insertion import run_insertion
 
     seeds = [0, *range(1, trials - 1), 0] if trials > 1 else [0]
     results, rss = [], []
     wall = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="soak-") as runs:
         for i, seed in enumerate(seeds):
-            r = run_insertion(cell, Path(tree), seed, Path(runs))
+            r = run_insertion(cell, resources.find("trees", tree), seed, Path(runs))
             shutil.rmtree(r.run_dir, ignore_errors=True)
             results.append(r)
             rss.append(_rss_mb())

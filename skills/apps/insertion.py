@@ -16,13 +16,13 @@ from pathlib import Path
 import numpy as np
 import py_trees
 
+from skills.apps.runner import JsonLog, attempt_counts, run_tree
 from skills.cell import Cell
 from skills.files import write_json_atomic
 from skills.rl.qtable import QTable, hand_made_table, load_policy
 from skills.robot.mujoco import MujocoRobot
-from skills.runner import JsonLog, attempt_counts, run_tree
 from skills.sim import uncertainty
-from skills.teach import load_teach
+from skills.teach_data import load_teach
 from skills.transforms import pose_matrix
 from skills.trees import load_tree, motion_phases
 
@@ -145,7 +145,7 @@ def run_insertion(
         str(run_dir),
     )
     write_json_atomic(run_dir / "summary.json", asdict(outcome))
-    from skills.plots import plot_tree, plot_wrench
+    from skills.apps.plots import plot_tree, plot_wrench
 
     plot_wrench(run_dir / "log.jsonl", run_dir / "wrench.png", cell)
     plot_tree(root, run_dir / "tree.png")

@@ -1,4 +1,4 @@
-"""Write docs/cell-reference.md from the cell schema: ``python -m skills.docs``."""
+"""Write docs/cell-reference.md from the cell schema: ``python -m skills.apps.docs``."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from skills.config import describe_schema
 
 HEADER = """# Cell file reference
 
-Generated from `skills/cell.py` by `python -m skills.docs`; do not edit by hand. Every key is
+Generated from `skills/cell.py` by `python -m skills.apps.docs`; do not edit by hand. Every key is
 required; unknown keys are errors. Units are SI. Frames: `base` (robot base), board (top-surface
 centre), slot (origin at the centre of the slot opening, z out of the slot, x along it), EE
 (Franka's tool point, z along the insertion direction). Where each number of the shipped cells

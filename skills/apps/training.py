@@ -22,14 +22,14 @@ import py_trees
 from py_trees.common import Status
 from py_trees.ports import CONST_PREFIX, DOT_REPLACEMENT
 
+from skills.apps.runner import tick_until_done
 from skills.cell import Cell
 from skills.files import write_json_atomic
 from skills.nodes import ResidualRLFineInsert
 from skills.rl.qtable import Learner, QTable, new_table
 from skills.robot.mujoco import MujocoRobot
-from skills.runner import tick_until_done
 from skills.sim import uncertainty
-from skills.teach import TeachData
+from skills.teach_data import TeachData
 from skills.transforms import pose_matrix
 
 TICK = 0.02  # [s]
@@ -138,7 +138,7 @@ _WORKER: dict = {}
 
 def _worker_init(cell_path: str, teach_dir: str | None) -> None:
     from skills.cell import load_cell
-    from skills.teach import load_teach
+    from skills.teach_data import load_teach
 
     cell = load_cell(cell_path)
     teach = load_teach(cell, Path(teach_dir) if teach_dir else None)

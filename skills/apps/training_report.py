@@ -6,11 +6,11 @@ from pathlib import Path
 
 import numpy as np
 
+from skills.apps.training import Episode, train
 from skills.cell import Cell
 from skills.files import save_figure_atomic
 from skills.rl.qtable import save_policy
-from skills.teach import load_teach
-from skills.training import Episode, train
+from skills.teach_data import load_teach
 
 
 def policy_path(cell: Cell) -> Path:
