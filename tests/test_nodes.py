@@ -10,8 +10,8 @@ import pytest
 from py_trees.common import Status
 from py_trees.ports import CONST_PREFIX
 
-from skills.apps.insertion import draw_board_pose
-from skills.apps.runner import tick_until_done
+from skills.apps.runner import TREE_PERIOD, tick_until_done
+from skills.apps.trial import draw_board_pose
 from skills.nodes import (
     DirectInsert,
     InvestigativePress,
@@ -27,13 +27,11 @@ from skills.nodes import (
 from skills.nodes.poses import taught_pose
 from skills.rl.qtable import hand_made_table, new_table
 from skills.robot.interface import MotionStatus
-from skills.robot.mujoco import MujocoRobot
-from skills.sim import uncertainty
+from skills.robot.mujoco import MujocoRobot, taught_robot
 from skills.teach_data import load_teach
 from skills.transforms import inverse, pose_matrix, rotvec
 from skills.vision.frames import RGBDFrame
 
-TICK = 0.02  # [s] the tree's period
 POSE_ATOL = 0.002  # [m] a move's end against its goal (the arm's friction leaves ~0.3-1 mm)
 PBVS_ATOL = 0.001  # [m] rough locate: EE against where the taught view is on the moved board
 PBVS_ANGLE_ATOL = 0.5  # [deg]
@@ -71,14 +69,13 @@ def make(cls, **ports):
 
 
 def run(node, robot, limit=60.0, **setup):
-    """Tick ``node`` every TICK of robot time until it ends; return its status."""
-    return tick_until_done(node, robot, setup, limit, TICK)[0]
+    """Tick ``node`` every TREE_PERIOD of robot time until it ends; return its status."""
+    return tick_until_done(node, robot, setup, limit, TREE_PERIOD)[0]
 
 
 def robot_for(cell, teach, seed, board=None, model=None):
-    hidden = uncertainty.robot(cell, teach.robot_seed)
-    return MujocoRobot(
-        cell, np.random.default_rng(seed), model=model, board_pose=board, hidden=hidden
+    return taught_robot(
+        cell, teach.robot_seed, np.random.default_rng(seed), model=model, board_pose=board
     )
 
 
@@ -352,7 +349,7 @@ def test_spiral_press_follows_an_archimedean_spiral(ram_cell, ram_robot):
     ram_robot.press(5.0, 0.05, 1.5, spiral=(pitch, speed, 0.01))
     radii = []
     while ram_robot.motion().status is MotionStatus.RUNNING:
-        ram_robot.advance(TICK)
+        ram_robot.advance(TREE_PERIOD)
         local = inverse(start) @ ram_robot.state().pose_ee_in_base
         radii.append(np.hypot(local[0, 3], local[1, 3]))
     # Path length ~ b theta^2 / 2: after 1.5 s at 4 mm/s, theta = sqrt(2 s / b).
@@ -402,7 +399,6 @@ def _global_view_at(cell, xyz, workspace_high=None):
 
 
 def test_move_to_pose_fails_when_the_pose_is_out_of_reach(ram_cell, ram_model):
-    from skills.robot.mujoco import MujocoRobot
 
     far = _global_view_at(ram_cell, (0.0, 0.173, 1.4), workspace_high=(0.8, 0.4, 2.0))
     node = make(MoveToPose, pose="global_view")

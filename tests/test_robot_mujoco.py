@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from skills.apps.runner import TREE_PERIOD
 from skills.control import fr3, servo
 from skills.robot.interface import MotionStatus, Robot
 from skills.robot.mujoco import MujocoRobot
@@ -21,14 +22,13 @@ FORCE_ATOL = 0.5  # [N] estimated vs applied external force (change from the bia
 MOMENT_ATOL = 0.1  # [Nm]
 PRESS_FORCE_ATOL = 3.0  # [N] true contact force when the press stops on force
 TRAVEL_ATOL = 3e-4  # [m] travel past max_travel when the press stops on travel
-TICK = 0.02  # [s]
 CAP_RTOL = 0.3  # a braked motion's peak speed past its cap, as a share of the cap
 
 
 def run(robot, limit=10.0):
     t0 = robot.state().time
     while robot.motion().status is MotionStatus.RUNNING and robot.state().time - t0 < limit:
-        robot.advance(TICK)
+        robot.advance(TREE_PERIOD)
     return robot.motion()
 
 
@@ -54,7 +54,7 @@ def test_one_cm_step_settles_without_overshoot(ram_robot):
     ram_robot.move_to(goal)
     peak = 0.0
     for _ in range(100):
-        ram_robot.advance(TICK)
+        ram_robot.advance(TREE_PERIOD)
         peak = max(peak, ram_robot.state().pose_ee_in_base[0, 3] - goal[0, 3])
     final = np.linalg.norm(ram_robot.state().pose_ee_in_base[:3, 3] - goal[:3, 3])
     assert ram_robot.motion().reason == "reached"

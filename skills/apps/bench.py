@@ -10,10 +10,9 @@ import mujoco
 import numpy as np
 
 from skills import resources
+from skills.apps.runner import TREE_PERIOD
 from skills.cell import Cell
 from skills.robot.mujoco import MujocoRobot
-
-TREE_PERIOD = 0.02  # [s] the period a tree advances the robot by (50 Hz)
 
 
 def _press_into_contact(robot: MujocoRobot, cell: Cell) -> None:

@@ -14,11 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
+from skills.apps.runner import TREE_PERIOD
 from skills.cell import Cell
 from skills.robot.interface import MotionStatus, Robot
 from skills.transforms import rotvec
 
-TICK = 0.02  # [s] the rate a tree would tick at (50 Hz)
 APPROACH_SPEED = 0.02  # [m/s] near contact (faster swings the part sideways)
 SEAT_TOLERANCE = 0.0005  # [m] robot-side check: travel within this of the seated pose
 
@@ -42,7 +42,7 @@ def _run(robot: Robot, limit: float = 30.0) -> None:
         if robot.state().time - start > limit:
             robot.hold()
             raise TimeoutError("motion did not finish")
-        robot.advance(TICK)
+        robot.advance(TREE_PERIOD)
 
 
 def _servo_to(

@@ -17,13 +17,12 @@ import numpy as np
 import py_trees
 
 from skills.apps.runner import JsonLog, attempt_counts, run_tree
+from skills.apps.trial import start_trial
 from skills.cell import Cell
 from skills.files import write_json_atomic
 from skills.rl.qtable import QTable, hand_made_table, load_policy
-from skills.robot.mujoco import MujocoRobot
-from skills.sim import uncertainty
+from skills.robot.mujoco import taught_robot
 from skills.teach_data import load_teach
-from skills.transforms import pose_matrix
 from skills.trees import load_tree, motion_phases
 
 HAND_MADE = "hand-made"
@@ -62,16 +61,6 @@ def choose_policy(cell: Cell, path: str | None) -> QTable:
     return load_policy(default, cell) if default.exists() else hand_made_table(cell)
 
 
-def draw_board_pose(cell: Cell, rng: np.random.Generator) -> tuple[np.ndarray, tuple]:
-    """Return a board pose within the cell's randomisation, and its (dx, dy, yaw_deg)."""
-    r = cell.board.randomisation
-    dx, dy = rng.uniform(-r.xy, r.xy, 2)
-    yaw = rng.uniform(-r.yaw_deg, r.yaw_deg)
-    nominal = cell.board.pose.matrix()
-    T = pose_matrix((dx, dy, 0.0)) @ nominal @ pose_matrix((0, 0, 0), (0, 0, yaw))
-    return T, (float(dx), float(dy), float(yaw))
-
-
 def run_insertion(
     cell: Cell,
     tree_path: Path,
@@ -106,13 +95,11 @@ def run_insertion(
     if motion_only:
         root = motion_phases(root)
     rng = np.random.default_rng(seed)
-    board, offset = draw_board_pose(cell, rng) if moved else (cell.board.pose.matrix(), (0, 0, 0))
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     run_dir = Path(runs_root) / f"{cell.name}-seed{seed}-{stamp}"
     log = JsonLog(run_dir / "log.jsonl")
-    hidden = uncertainty.robot(cell, teach.robot_seed)
-    with MujocoRobot(cell, rng, board_pose=board, hidden=hidden, faults=True) as robot:
-        robot.new_pick(rng)
+    with taught_robot(cell, teach.robot_seed, rng, faults=True) as robot:
+        offset = start_trial(robot, cell, rng, moved).board_offset
 
         def truth() -> dict:
             t = robot.truth()

@@ -17,7 +17,7 @@ import numpy as np
 import py_trees
 from py_trees.common import Status
 
-TICK_PERIOD = 0.02  # [s] 50 Hz
+TREE_PERIOD = 0.02  # [s] a tree is ticked every 20 ms of robot time (50 Hz)
 MAX_SIM_S = 300.0  # [s] a safety cap on one run
 
 
@@ -37,7 +37,7 @@ def statuses(root: py_trees.behaviour.Behaviour) -> dict[str, str]:
     return {node.name: node.status.value for node in root.iterate()}
 
 
-def _failure_message(root: py_trees.behaviour.Behaviour) -> str:
+def failure_message(root: py_trees.behaviour.Behaviour) -> str:
     """Return the deepest failing node and its feedback (the reason a person can act on)."""
     failing = [n for n in root.iterate() if n.status is Status.FAILURE and n.feedback_message]
     leaves = [n for n in failing if not n.children]
@@ -83,7 +83,7 @@ def tick_until_done(
     robot,
     setup: dict,
     cap: float,
-    period: float = TICK_PERIOD,
+    period: float = TREE_PERIOD,
 ) -> tuple[Status, float]:
     """Set up and tick a tree (no log, no display) until it ends or ``cap`` seconds of robot
     time pass, when the robot holds and the tree is stopped; return (status, robot time [s])."""
@@ -106,7 +106,7 @@ def run_tree(
     root: py_trees.behaviour.Behaviour,
     robot,
     setup: dict,
-    period: float = TICK_PERIOD,
+    period: float = TREE_PERIOD,
     max_sim_s: float = MAX_SIM_S,
     log: JsonLog | None = None,
     on_change: Callable[[py_trees.behaviour.Behaviour], None] | None = None,
@@ -165,12 +165,12 @@ def run_tree(
         robot.hold()
         tree.interrupt()
     message = (
-        _failure_message(root)
+        failure_message(root)
         if status != "SUCCESS"
         else f"{root.name}: {root.feedback_message or 'done'}"
     )
     if status == "TIMEOUT":
-        message = f"stopped after {max_sim_s:.0f} s of robot time; {_failure_message(root)}"
+        message = f"stopped after {max_sim_s:.0f} s of robot time; {failure_message(root)}"
     if log is not None:  # the last line says how the run ended, and why
         log.write({"t": round(robot.state().time, 4), "result": status, "message": message})
     tree.shutdown()

@@ -11,7 +11,6 @@ from __future__ import annotations
 import csv
 import dataclasses
 import io
-import multiprocessing
 import sys
 import time
 from dataclasses import asdict, dataclass, fields
@@ -22,8 +21,17 @@ import py_trees
 from py_trees.common import Status
 
 from skills import resources
-from skills.cell import Cell
+from skills.apps.insertion import choose_policy
+from skills.apps.pool import WorkerPool
+from skills.apps.runner import TREE_PERIOD, attempt_counts, failure_message, tick_until_done
+from skills.apps.training import fine_insert_node
+from skills.apps.trial import start_trial
+from skills.cell import Cell, load_cell
 from skills.files import save_figure_atomic, write_atomic
+from skills.rl.qtable import new_table
+from skills.robot.mujoco import taught_robot
+from skills.teach_data import load_teach
+from skills.trees import load_tree
 
 ABLATION_ROWS = ("no_vision", "no_rl", "random_rl", "no_investigative", "full")
 COMPARISON_ROWS = ("teach_direct", "teach_spiral", "vision_direct", "vision_spiral", "full")
@@ -48,7 +56,6 @@ PAPER_COMPARISON = {
     ("full", "fixed"): "100/100",
     ("full", "moved"): "100/100",
 }
-TICK = 0.02  # [s]
 TRIAL_CAP = 120.0  # [s] of robot time: the safety cap of one trial
 
 
@@ -90,23 +97,14 @@ class _Worker:
     """One process's robot and runtime objects, reused across its trials."""
 
     def __init__(self, cell_path: str, policy: str | None, study: str, seed: int):
-        from skills.apps.insertion import choose_policy
-        from skills.cell import load_cell
-        from skills.robot.mujoco import MujocoRobot
-        from skills.sim import uncertainty
-        from skills.teach_data import load_teach
-
         self.cell = load_cell(cell_path)
         self.teach = load_teach(self.cell)
         self.table = choose_policy(self.cell, policy)
         self.study, self.seed = study, seed
-        hidden = uncertainty.robot(self.cell, self.teach.robot_seed)
-        self.robot = MujocoRobot(self.cell, np.random.default_rng(0), hidden=hidden)
+        self.robot = taught_robot(self.cell, self.teach.robot_seed)
 
     def random_table(self):
         """A random Q-table (the ablation's random_rl row), drawn from the study seed."""
-        from skills.rl.qtable import new_table
-
         rng = np.random.default_rng([self.seed, 99])
         q = rng.uniform(-1.0, 1.0, self.table.q.shape)
         return new_table(self.cell, f"random, seed {self.seed}", q)
@@ -119,15 +117,8 @@ class _Worker:
         return self._comparison(row, board, trial, rng)
 
     def _ablation(self, row: str, trial: int, rng: np.random.Generator) -> Trial:
-        from skills.apps.training import fine_insert_node, initial_offset
-        from skills.transforms import pose_matrix
-
         cell, robot = self.cell, self.robot
-        robot.set_board_pose(cell.board.pose.matrix())
-        robot.reseed(rng)
-        robot.new_pick(rng)
-        dx, dy = initial_offset(cell, rng)
-        robot.reset_to_pose(self.teach.T_detailed @ pose_matrix((dx, dy, 0.0)))
+        start_trial(robot, cell, rng, moved=False, view=self.teach.T_detailed)
         py_trees.blackboard.Blackboard.clear()
         node = fine_insert_node(cell.rl.eval_max_steps, **ablation_literals(row))
         table = self.random_table() if row == "random_rl" else self.table
@@ -135,29 +126,18 @@ class _Worker:
         return self._record(row, "-", trial, rng, status, sim_s, node.feedback_message)
 
     def _comparison(self, row, board, trial, rng) -> Trial:
-        from skills.apps.insertion import draw_board_pose
-        from skills.trees import load_tree
-
         robot = self.robot
         # The comparison has no step limit, only the trial's time cap (as the paper's).
         unlimited = dataclasses.replace(self.cell.rl, eval_max_steps=1000)
         cell = dataclasses.replace(self.cell, rl=unlimited)
-        pose = draw_board_pose(cell, rng)[0] if board == "moved" else cell.board.pose.matrix()
-        robot.set_board_pose(pose)
-        robot.reseed(rng)
-        robot.new_pick(rng)
-        robot.reset(np.array(cell.home_q))
+        start_trial(robot, cell, rng, moved=board == "moved")
         py_trees.blackboard.Blackboard.clear()
         root = load_tree(resources.tree("insert" if row == "full" else f"baselines/{row}"))
         status, sim_s = _tick(root, robot, cell, rng, self.teach, self.table)
-        from skills.apps.runner import _failure_message
-
-        reason = "" if status is Status.SUCCESS else _failure_message(root)
+        reason = "" if status is Status.SUCCESS else failure_message(root)
         return self._record(row, board, trial, rng, status, sim_s, reason)
 
     def _record(self, row, board, trial, rng, status, sim_s, reason) -> Trial:
-        from skills.apps.runner import attempt_counts
-
         steps, presses = attempt_counts()
         truth = self.robot.truth()
         return Trial(
@@ -177,10 +157,8 @@ class _Worker:
 
 
 def _tick(root, robot, cell, rng, teach, table) -> tuple[Status, float]:
-    from skills.apps.runner import tick_until_done
-
     setup = {"cell": cell, "rng": rng, "teach": teach, "policy": table}
-    return tick_until_done(root, robot, setup, TRIAL_CAP, TICK)
+    return tick_until_done(root, robot, setup, TRIAL_CAP, TREE_PERIOD)
 
 
 _WORKER: _Worker | None = None
@@ -205,17 +183,10 @@ def run_study(
     args = (str(cell.path), policy, study, seed)
     wall = time.perf_counter()
     done: list[Trial] = []
-    if workers <= 1:
-        _init(args)
-        for job in jobs:
-            done.append(_run(job))
+    with WorkerPool(workers, _init, (args,)) as pool:
+        for trial in pool.imap(_run, jobs):
+            done.append(trial)
             _progress(len(done), len(jobs), wall)
-    else:
-        ctx = multiprocessing.get_context("spawn")
-        with ctx.Pool(workers, initializer=_init, initargs=(args,)) as pool:
-            for trial in pool.imap(_run, jobs, chunksize=1):
-                done.append(trial)
-                _progress(len(done), len(jobs), wall)
     sys.stderr.write("\n")
     return done, time.perf_counter() - wall
 

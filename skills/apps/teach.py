@@ -13,8 +13,7 @@ from skills.cell import Cell
 from skills.errors import SkillsError
 from skills.nodes import MoveToPose, TeachCapture
 from skills.nodes.poses import taught_pose
-from skills.robot.mujoco import MujocoRobot
-from skills.sim import uncertainty
+from skills.robot.mujoco import taught_robot
 from skills.teach_data import TeachData, now, save_teach
 from skills.vision.features import detect
 
@@ -30,8 +29,7 @@ def teach_in_simulation(cell: Cell, seed: int, folder: Path, force: bool) -> tup
     Raises:
         SkillsError: a view could not be captured (the reason says why).
     """
-    hidden = uncertainty.robot(cell, seed)
-    with MujocoRobot(cell, np.random.default_rng(seed), hidden=hidden) as robot:
+    with taught_robot(cell, seed) as robot:
         frames, sim_s = _capture_views(robot, cell)
     return _save(cell, frames, "mujoco", seed, folder, force, f"{sim_s:.1f} s simulated")
 

@@ -10,7 +10,6 @@ run that is stopped resumes to exactly the table an uninterrupted run would have
 from __future__ import annotations
 
 import json
-import multiprocessing
 import sys
 import time
 from collections.abc import Callable
@@ -22,17 +21,16 @@ import py_trees
 from py_trees.common import Status
 from py_trees.ports import CONST_PREFIX, DOT_REPLACEMENT
 
-from skills.apps.runner import tick_until_done
-from skills.cell import Cell
+from skills.apps.pool import WorkerPool
+from skills.apps.runner import TREE_PERIOD, tick_until_done
+from skills.apps.trial import start_trial
+from skills.cell import Cell, load_cell
 from skills.files import write_json_atomic
 from skills.nodes import ResidualRLFineInsert
 from skills.rl.qtable import Learner, QTable, new_table
-from skills.robot.mujoco import MujocoRobot
-from skills.sim import uncertainty
-from skills.teach_data import TeachData
-from skills.transforms import pose_matrix
+from skills.robot.mujoco import MujocoRobot, taught_robot
+from skills.teach_data import TeachData, load_teach
 
-TICK = 0.02  # [s]
 CHECKPOINT_EVERY = 10  # episodes
 EPISODE_CAP = 120.0  # [s] of robot time, a safety cap per episode
 
@@ -46,12 +44,6 @@ class Episode:
     presses: int
     episode_return: float
     sim_s: float
-
-
-def initial_offset(cell: Cell, rng: np.random.Generator) -> np.ndarray:
-    """Return an (x, y) EE error with |e| in the cell's range on each axis, random signs [m]."""
-    lo, hi = cell.rl.initial_error
-    return rng.uniform(lo, hi, 2) * rng.choice([-1.0, 1.0], 2)
 
 
 def fine_insert_node(max_steps: int, **literals) -> ResidualRLFineInsert:
@@ -77,16 +69,13 @@ def run_episode(
     robot: MujocoRobot, cell: Cell, teach: TeachData, policy, rng, max_steps: int
 ) -> Episode:
     """Run one fine-insert episode from the detailed view moved by an initial error."""
-    dx, dy = initial_offset(cell, rng)
-    robot.reseed(rng)
-    robot.new_pick(rng)
-    robot.reset_to_pose(teach.T_detailed @ pose_matrix((dx, dy, 0.0)))
+    start_trial(robot, cell, rng, moved=False, view=teach.T_detailed)
     py_trees.blackboard.Blackboard.clear()
     # Trained as the paper trains, with alpha fixed: under the dynamic schedule u_RL hardly
     # counts far from the slot, and the rewards of those steps would teach the table noise.
     node = fine_insert_node(max_steps, alpha_far=cell.rl.alpha)
     setup = {"cell": cell, "rng": rng, "teach": teach, "policy": policy}
-    status, sim_s = tick_until_done(node, robot, setup, EPISODE_CAP, TICK)
+    status, sim_s = tick_until_done(node, robot, setup, EPISODE_CAP, TREE_PERIOD)
     bb = py_trees.blackboard.Blackboard
     return Episode(
         status is Status.SUCCESS,
@@ -137,17 +126,9 @@ _WORKER: dict = {}
 
 
 def _worker_init(cell_path: str, teach_dir: str | None) -> None:
-    from skills.cell import load_cell
-    from skills.teach_data import load_teach
-
     cell = load_cell(cell_path)
     teach = load_teach(cell, Path(teach_dir) if teach_dir else None)
-    hidden = uncertainty.robot(cell, teach.robot_seed)
-    _WORKER.update(
-        cell=cell,
-        teach=teach,
-        robot=MujocoRobot(cell, np.random.default_rng(0), hidden=hidden),
-    )
+    _WORKER.update(cell=cell, teach=teach, robot=taught_robot(cell, teach.robot_seed))
 
 
 def _worker_episode(job) -> tuple[Episode, list[tuple]]:
@@ -204,21 +185,19 @@ def train(
 
     if workers <= 1:
         learner = Learner(table, rl.epsilon, rl.learning_rate, rl.discount, reward_kind)
-        hidden = uncertainty.robot(cell, teach.robot_seed)
-        with MujocoRobot(cell, np.random.default_rng(seed), hidden=hidden) as robot:
+        with taught_robot(cell, teach.robot_seed) as robot:
             for episode in range(len(history), episodes):
                 rng = np.random.default_rng([seed, episode])
                 history.append(run_episode(robot, cell, teach, learner, rng, max_steps))
                 after(episode + 1)
         return table, history, time.perf_counter() - wall
-    ctx = multiprocessing.get_context("spawn")
     init = (str(cell.path), str(teach_dir) if teach_dir else None)
-    with ctx.Pool(workers, initializer=_worker_init, initargs=init) as pool:
+    with WorkerPool(workers, _worker_init, init) as pool:
         start = len(history)
         for first in range(start, episodes, workers):
             batch = range(first, min(first + workers, episodes))
             jobs = [(table.q.copy(), seed, e, max_steps, reward_kind) for e in batch]
-            for result, transitions in pool.map(_worker_episode, jobs):
+            for result, transitions in pool.imap(_worker_episode, jobs):
                 for state, action, r, next_state, done in transitions:
                     table.update(state, action, r, next_state, done, rl.learning_rate, rl.discount)
                 history.append(result)

@@ -287,3 +287,20 @@ class MujocoRobot(ImpedanceCommands):
     def __exit__(self, *exc) -> None:
         self.hold()
         self.close()
+
+
+def taught_robot(
+    cell: Cell, robot_seed: int, rng: np.random.Generator | None = None, **kwargs
+) -> MujocoRobot:
+    """Return simulated robot number ``robot_seed``: the one teach data was made on
+    (``TeachData.robot_seed``), with that robot's hidden calibration and model errors.
+
+    Args:
+        cell: the cell.
+        robot_seed: which simulated robot (:func:`skills.sim.uncertainty.robot`).
+        rng: its sensor noise until a trial reseeds it; default drawn from ``robot_seed``.
+        **kwargs: the rest of :class:`MujocoRobot`'s arguments (``model``, ``board_pose``,
+            ``faults``).
+    """
+    rng = rng if rng is not None else np.random.default_rng(robot_seed)
+    return MujocoRobot(cell, rng, hidden=uncertainty.robot(cell, robot_seed), **kwargs)

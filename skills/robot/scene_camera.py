@@ -14,6 +14,7 @@ import dataclasses
 import numpy as np
 
 from skills.cell import Cell
+from skills.robot.mujoco import taught_robot
 from skills.vision.frames import RGBDFrame
 
 
@@ -21,12 +22,7 @@ class SceneCamera:
     """Renders the cell from wherever the arm's tool point is (a :class:`Camera`)."""
 
     def __init__(self, cell: Cell, seed: int = 0):
-        from skills.robot.mujoco import MujocoRobot
-        from skills.sim import uncertainty
-
-        self._scene = MujocoRobot(
-            cell, np.random.default_rng(seed), hidden=uncertainty.robot(cell, seed)
-        )
+        self._scene = taught_robot(cell, seed)
 
     def capture(self, pose_ee_in_base: np.ndarray, time: float) -> RGBDFrame:
         """Pose the simulated arm at ``pose_ee_in_base`` and render its wrist camera."""
