@@ -53,8 +53,11 @@ def find(kind: str, name_or_path: str | Path) -> Path:
     if path.is_file():
         return path
     root = shipped(kind)
+    name = path.as_posix()
+    if name.startswith(f"{kind}/"):  # the clone's own path, as the README writes it
+        name = name[len(kind) + 1 :]
     for suffix in ("", *KINDS[kind]):
-        candidate = root / f"{name_or_path}{suffix}"
+        candidate = root / f"{name}{suffix}"
         if candidate.is_file() and (suffix or candidate.suffix in KINDS[kind]):
             return candidate
     what = "tree" if kind == "trees" else "cell"
@@ -62,6 +65,13 @@ def find(kind: str, name_or_path: str | Path) -> Path:
         f"{name_or_path}: no such file, and no shipped {what} of that name; shipped: "
         f"{', '.join(names(kind))}"
     )
+
+
+def is_installed(path: Path) -> bool:
+    """Return whether ``path`` lies in the installed package's own copy of the shipped data
+    (where a tool must not write: an upgrade would replace it)."""
+    packaged = resources.files("skills") / "_shipped"
+    return packaged.is_dir() and Path(str(packaged)) in Path(path).resolve().parents
 
 
 def tree(name: str) -> Path:

@@ -48,10 +48,17 @@ def rotvec(R: np.ndarray) -> np.ndarray:
     if theta < 1e-7:
         return axis / 2.0
     if np.pi - theta < 1e-4:
-        # Near pi the skew part vanishes; take the axis from the symmetric part.
-        M = (R + np.eye(3)) / 2.0
-        u = M[:, np.argmax(np.diag(M))]
+        # Near pi the skew part vanishes: the angle comes from atan2 (arccos is flat there),
+        # the axis from the symmetric part, u u^T = (S - cos I) / (1 - cos), which gives it
+        # only up to sign; the skew part, small but not yet zero, says which sign (short of
+        # pi, -u would be the opposite rotation; at pi exactly both are right).
+        theta = np.arctan2(np.linalg.norm(axis) / 2.0, (np.trace(R) - 1.0) / 2.0)
+        uu = ((R + R.T) / 2.0 - np.cos(theta) * np.eye(3)) / (1.0 - np.cos(theta))
+        k = int(np.argmax(np.diag(uu)))
+        u = uu[:, k] / np.sqrt(uu[k, k])
         u = u / np.linalg.norm(u)
+        if np.dot(u, axis) < 0.0:
+            u = -u
         return theta * u
     return theta * axis / (2.0 * np.sin(theta))
 

@@ -277,7 +277,7 @@ def test_every_tool_answers_a_junk_cell_file_with_one_line_and_exit_2(content):
 @pytest.mark.parametrize(
     ("name", "argv", "says"),
     [
-        ("run", ["trees/none.yaml"], "trees/none.yaml: no such tree file"),
+        ("run", ["trees/none.yaml"], "trees/none.yaml: no such file, and no shipped tree"),
         (
             "run",
             ["trees/insert.yaml", "--cell", "cells/none.yaml"],

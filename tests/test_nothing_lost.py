@@ -73,7 +73,7 @@ def test_training_killed_with_sigkill_resumes_to_the_uninterrupted_policy(ram_ce
 
 
 def test_a_run_log_is_readable_up_to_the_moment_its_run_was_killed(tmp_path):
-    from skills.apps.plots import _read_log
+    from skills.apps.plots import read_log
 
     proc = _start(["tools/run.py", "trees/insert.yaml", "--quiet", "--runs", str(tmp_path)])
 
@@ -94,7 +94,8 @@ def test_a_run_log_is_readable_up_to_the_moment_its_run_was_killed(tmp_path):
     assert len(complete) >= 100
     for line in complete:
         json.loads(line)  # every complete line is a whole record
-    assert len(_read_log(logged()[0])) == len(complete)
+    assert "versions" in json.loads(complete[0])["header"]  # what made the run, first
+    assert len(read_log(logged()[0])) == len(complete) - 1  # every tick's record
 
 
 def test_a_picture_that_fails_to_render_leaves_the_old_one_whole(tmp_path):

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import csv
+import json
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +18,10 @@ def test_trial_seeds_are_distinct_and_depend_only_on_their_coordinates():
         for t in range(3)
     }
     assert len(seeds) == 9 * 3 * 3
-    assert studies.trial_seed(5, "full", "moved", 7) == studies.trial_seed(5, "full", "moved", 7)
+    # the coordinates themselves, not the position in a job list: a trial draws the same
+    # whatever the trial count, the row order or the worker that runs it
+    assert studies.trial_seed(5, "full", "moved", 7) == [5, 4, 2, 7]
+    assert studies.trial_seed(5, "no_vision", "-", 0) == [5, 0, 0, 0]
 
 
 def test_ablation_runs_every_row_and_writes_its_outputs(ram_cell, tmp_path):
@@ -29,9 +32,20 @@ def test_ablation_runs_every_row_and_writes_its_outputs(ram_cell, tmp_path):
     table = studies.markdown("ablation", rows)
     assert "| full |" in table and "179" in table  # the paper's figure beside ours
     path = studies.write_csv(trials, tmp_path / "t.csv")
-    with open(path) as f:
-        records = list(csv.DictReader(f))
+    assert path.read_text().startswith("# made with: skills ")  # the versions, first
+    records = studies.read_csv(path)
     assert len(records) == 5 and {"success", "seated_truth", "max_force_n"} <= records[0].keys()
+    assert [r["row"] for r in records] == list(studies.ABLATION_ROWS)
+    doc = json.loads(
+        studies.write_json(tmp_path / "t.json", "ablation", ram_cell, 0, 1, rows, 1.0).read_text()
+    )
+    assert doc["rows"] == rows and set(doc["versions"]) == {
+        "skills",
+        "mujoco",
+        "py_trees",
+        "numpy",
+        "opencv",
+    }
     assert studies.bar_chart("ablation", rows, tmp_path / "c.png", "t").stat().st_size > 5000
 
 

@@ -4,93 +4,15 @@ backend's torque loop against a robot or franky-sim at ``--host`` (rate, compute
 late ticks, hold drift). ``soak``: many insertions in one process (memory growth, success, the
 same seed first and last)."""
 
-from __future__ import annotations
-
-import argparse
-import json
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a clone, uninstalled
 
-from skills.apps.cli import positive_float, positive_int  # noqa: E402
+from skills.apps.cli import guarded  # noqa: E402
+from skills.apps.commands.bench import main  # noqa: E402
 
-
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument(
-        "what",
-        choices=["robot", "vision", "franka", "soak"],
-        help="robot: loop speed, tick time, RGB-D frame time; vision: locate time per frame; "
-        "franka: the real backend's loop timing at --host; soak: --trials insertions in one "
-        "process",
-    )
-    parser.add_argument(
-        "--trials", type=positive_int, default=1000, help="soak: insertions (default 1000)"
-    )
-    parser.add_argument(
-        "--host",
-        help="franka: the robot's (or franky-sim's) address; default: start franky-sim here",
-    )
-    parser.add_argument("--cell", type=Path, default=Path("cells/ram.yaml"), help="cell YAML file")
-    parser.add_argument(
-        "--seconds",
-        type=positive_float,
-        default=None,
-        help="seconds per measurement (robot: simulated, default 5; franka: wall, default 10)",
-    )
-    parser.add_argument(
-        "--json", action="store_true", help="print one JSON object as the last line"
-    )
-    args = parser.parse_args(argv)
-    if args.host and args.what != "franka":
-        parser.error("only franka takes --host")
-    from skills.apps.bench import bench_franka, bench_robot, bench_vision
-    from skills.apps.cli import load_cell_or_report, note_first_compile
-
-    cell = load_cell_or_report(args.cell)
-    if cell is None:
-        return 2
-    note_first_compile(real_arm=args.what == "franka")
-    if args.what == "vision":
-        figures = bench_vision(cell)
-    elif args.what == "soak":
-        from skills.apps.bench import bench_soak
-
-        def progress(done, total, success, wall):
-            print(
-                f"\r{done}/{total} insertions, {success} seated, {wall:.0f} s",
-                end="",
-                file=sys.stderr,
-                flush=True,
-            )
-
-        from skills.errors import SkillsError
-
-        try:
-            figures = bench_soak(cell, args.trials, progress=progress)
-        except SkillsError as exc:  # no teach data or policy for the cell
-            print(f"\nerror: {exc}", file=sys.stderr)
-            return 2
-        print(file=sys.stderr)
-    elif args.what == "franka":
-        from skills.errors import RobotError
-
-        try:
-            figures = bench_franka(cell, args.host, seconds=args.seconds or 10.0)
-        except RobotError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
-    else:
-        figures = bench_robot(cell, seconds=args.seconds or 5.0)
-    for key, value in figures.items():
-        print(f"{key:32s} {value}")
-    if args.json:
-        print(json.dumps(figures))
-    return 0
-
+__all__ = ["main"]
 
 if __name__ == "__main__":
-    from skills.apps.cli import guarded
-
     raise SystemExit(guarded(main))

@@ -2,68 +2,15 @@
 ``--study comparison`` (Table II); a markdown table beside the paper's figures, a CSV of every
 trial, a bar chart, and with ``--json`` one JSON object as the last line."""
 
-from __future__ import annotations
-
-import argparse
-import json
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a clone, uninstalled
 
-from skills.apps.cli import non_negative_int  # noqa: E402
+from skills.apps.cli import guarded  # noqa: E402
+from skills.apps.commands.evaluate import main  # noqa: E402
 
-
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--study", choices=["ablation", "comparison"], required=True)
-    parser.add_argument("--cell", type=Path, default=Path("cells/ram.yaml"), help="cell YAML file")
-    parser.add_argument("--trials", type=int, default=200, help="trials per row (and board)")
-    parser.add_argument("--seed", type=non_negative_int, default=0, help="seed of the whole study")
-    parser.add_argument("--workers", type=int, default=2, help="processes")
-    parser.add_argument("--policy", help="policy file or 'hand-made' (default: the cell's)")
-    parser.add_argument("--out", type=Path, default=Path("runs/studies"), help="output folder")
-    parser.add_argument("--json", action="store_true", help="print one JSON object last")
-    args = parser.parse_args(argv)
-    if args.trials < 1 or args.workers < 1:
-        parser.error("--trials and --workers must be positive")
-    from skills.apps import studies
-    from skills.apps.cli import load_cell_or_report, note_first_compile
-    from skills.errors import SkillsError
-    from skills.teach_data import load_teach
-
-    cell = load_cell_or_report(args.cell)
-    if cell is None:
-        return 2
-    try:
-        load_teach(cell)
-    except SkillsError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    note_first_compile()
-    trials, wall = studies.run_study(
-        args.study, cell, args.trials, args.seed, args.workers, args.policy
-    )
-    limit = cell.safety.max_force
-    rows = studies.summarise(trials, limit)
-    stem = args.out / f"{args.study}-{cell.name}-seed{args.seed}"
-    stem.parent.mkdir(parents=True, exist_ok=True)
-    table = studies.markdown(args.study, rows)
-    studies.write_atomic(stem.with_suffix(".md"), table)
-    studies.write_csv(trials, stem.with_suffix(".csv"))
-    studies.bar_chart(args.study, rows, stem.with_suffix(".png"), f"{cell.name}: {args.study}")
-    print(table)
-    print(
-        f"{len(trials)} trials in {wall:.0f} s; table {stem}.md, trials {stem}.csv, "
-        f"chart {stem}.png"
-    )
-    print(studies.force_check(rows, limit))
-    if args.json:
-        print(json.dumps({"rows": rows, "wall_s": round(wall, 1)}))
-    return 0
-
+__all__ = ["main"]
 
 if __name__ == "__main__":
-    from skills.apps.cli import guarded
-
     raise SystemExit(guarded(main))

@@ -7,17 +7,33 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
+from skills import resources
 from skills.cell import Cell, load_cell
-from skills.errors import SkillsError
+from skills.errors import ConfigError, SkillsError
 
 
-def load_cell_or_report(path: Path) -> Cell | None:
-    """Return the cell at ``path``, or print its error as one line and return None."""
+def load_cell_or_report(path: Path | str) -> Cell | None:
+    """Return the cell at ``path`` (or the shipped cell of that name, :mod:`skills.resources`),
+    or print its error as one line and return None."""
     try:
-        return load_cell(path)
+        return load_cell(resources.find("cells", path))
     except SkillsError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return None
+
+
+def refuse_installed(path: Path, option: str) -> None:
+    """Refuse to write ``path`` into the installed package's shipped cells.
+
+    Raises:
+        ConfigError: it would (the message says where to copy the cells, or ``option``).
+    """
+    if resources.is_installed(path):
+        raise ConfigError(
+            f"{path}: the installed package's own copy of the shipped cells, not to be written "
+            f"to; copy {resources.shipped('cells')} to a folder of yours and pass --cell "
+            f"there, or give {option}"
+        )
 
 
 def note_first_compile(real_arm: bool = False) -> None:

@@ -20,6 +20,7 @@ from skills.cell import Cell
 from skills.files import write_json_atomic
 from skills.teach_data import load_teach
 from skills.trees import load_tree, motion_phases
+from skills.versions import versions
 
 
 @dataclass(frozen=True)
@@ -103,7 +104,8 @@ def run_on_franka(
         root = motion_phases(root)
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     run_dir = Path(runs_root) / f"{cell.name}-franka-{stamp}"
-    log = JsonLog(run_dir / "log.jsonl")
+    header = {"cell": str(cell.path), "tree": str(tree_path), "robot": f"franka {host}"}
+    log = JsonLog(run_dir / "log.jsonl", header)
     try:
         with franka_with_camera(cell, host, camera) as robot:
             setup = {"cell": cell, "rng": np.random.default_rng(0), "teach": teach}
@@ -129,7 +131,7 @@ def run_on_franka(
         priority,
         str(run_dir),
     )
-    write_json_atomic(run_dir / "summary.json", asdict(outcome))
+    write_json_atomic(run_dir / "summary.json", {**asdict(outcome), "versions": versions()})
     from skills.apps.plots import plot_tree, plot_wrench
 
     plot_wrench(run_dir / "log.jsonl", run_dir / "wrench.png", cell)

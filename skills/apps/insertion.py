@@ -24,6 +24,7 @@ from skills.rl.qtable import QTable, hand_made_table, load_policy
 from skills.robot.mujoco import taught_robot
 from skills.teach_data import load_teach
 from skills.trees import load_tree, motion_phases
+from skills.versions import versions
 
 HAND_MADE = "hand-made"
 
@@ -97,7 +98,8 @@ def run_insertion(
     rng = np.random.default_rng(seed)
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     run_dir = Path(runs_root) / f"{cell.name}-seed{seed}-{stamp}"
-    log = JsonLog(run_dir / "log.jsonl")
+    header = {"cell": str(cell.path), "tree": str(tree_path), "seed": seed, "policy": table.made_by}
+    log = JsonLog(run_dir / "log.jsonl", header)
     with taught_robot(cell, teach.robot_seed, rng, faults=True) as robot:
         offset = start_trial(robot, cell, rng, moved).board_offset
 
@@ -131,7 +133,7 @@ def run_insertion(
         table.made_by,
         str(run_dir),
     )
-    write_json_atomic(run_dir / "summary.json", asdict(outcome))
+    write_json_atomic(run_dir / "summary.json", {**asdict(outcome), "versions": versions()})
     from skills.apps.plots import plot_tree, plot_wrench
 
     plot_wrench(run_dir / "log.jsonl", run_dir / "wrench.png", cell)

@@ -23,22 +23,25 @@ STATUS_COLOURS = {
 }
 
 
-def _read_log(path: Path) -> list[dict]:
+def read_log(path: Path) -> list[dict]:
+    """Return a run log's tick records (the header left out), up to a line cut short."""
     records = []
     with open(path) as f:
         for line in f:
             line = line.strip()
             if line:
                 try:
-                    records.append(json.loads(line))
+                    record = json.loads(line)
                 except json.JSONDecodeError:
                     break  # a run cut short mid-line: plot what is complete
+                if "header" not in record:
+                    records.append(record)
     return records
 
 
 def plot_wrench(log_path: Path, out: Path, cell: Cell) -> Path:
     """Plot Fz and Mx/My over time, estimated (solid) and true (dashed), presses shaded."""
-    records = [r for r in _read_log(log_path) if "wrench" in r]  # ticks, not the end line
+    records = [r for r in read_log(log_path) if "wrench" in r]  # ticks, not the end line
     fig, axes = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
     if records:
         t = np.array([r["t"] for r in records])

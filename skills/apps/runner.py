@@ -17,6 +17,8 @@ import numpy as np
 import py_trees
 from py_trees.common import Status
 
+from skills.versions import versions
+
 TREE_PERIOD = 0.02  # [s] a tree is ticked every 20 ms of robot time (50 Hz)
 MAX_SIM_S = 300.0  # [s] a safety cap on one run
 
@@ -46,12 +48,14 @@ def failure_message(root: py_trees.behaviour.Behaviour) -> str:
 
 
 class JsonLog:
-    """One JSON object per line, flushed at once."""
+    """One JSON object per line, flushed at once; the first line is ``{"header": ...}``: what
+    made the run (``header``, e.g. cell, tree and seed) and the versions it ran on."""
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, header: dict | None = None):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._f = open(self.path, "w", buffering=1)  # noqa: SIM115 (open for the whole run)
+        self.write({"header": {**(header or {}), "versions": versions()}})
 
     def write(self, record: dict) -> None:
         """Append a record."""

@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import io
+import json
 import sys
 import time
 from dataclasses import asdict, dataclass, fields
@@ -32,6 +33,7 @@ from skills.rl.qtable import new_table
 from skills.robot.mujoco import taught_robot
 from skills.teach_data import load_teach
 from skills.trees import load_tree
+from skills.versions import versions, versions_line
 
 ABLATION_ROWS = ("no_vision", "no_rl", "random_rl", "no_investigative", "full")
 COMPARISON_ROWS = ("teach_direct", "teach_spiral", "vision_direct", "vision_spiral", "full")
@@ -57,6 +59,7 @@ PAPER_COMPARISON = {
     ("full", "moved"): "100/100",
 }
 TRIAL_CAP = 120.0  # [s] of robot time: the safety cap of one trial
+VERSIONS_PREFIX = "made with: "
 
 
 @dataclass(frozen=True)
@@ -259,17 +262,39 @@ def markdown(study: str, rows: list[dict]) -> str:
                 f"{r['mean_steps']} | {r['mean_sim_s']} | {r['seated_truth']} | "
                 f"{r['disagree']} | {r['max_force_n']} | {r['over_force_limit']} |"
             )
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines) + f"\n\n{VERSIONS_PREFIX}{versions_line()}\n"
 
 
 def write_csv(trials: list[Trial], path: Path) -> Path:
-    """Write every trial, atomically."""
+    """Write every trial, atomically; the first line is a comment with the versions
+    (:func:`read_csv` skips it, as ``pandas.read_csv(path, comment="#")`` does)."""
     buffer = io.StringIO()
+    buffer.write(f"# {VERSIONS_PREFIX}{versions_line()}\n")
     writer = csv.DictWriter(buffer, fieldnames=[f.name for f in fields(Trial)])
     writer.writeheader()
     for t in trials:
         writer.writerow(asdict(t))
     return write_atomic(path, buffer.getvalue())
+
+
+def read_csv(path: Path) -> list[dict]:
+    """Read a study's trials (:func:`write_csv`) as dicts of strings."""
+    with open(path, newline="") as f:
+        return list(csv.DictReader(line for line in f if not line.startswith("#")))
+
+
+def write_json(path: Path, study: str, cell: Cell, seed: int, trials: int, rows, wall) -> Path:
+    """Write the study's summary rows, what made them and the versions, atomically."""
+    doc = {
+        "study": study,
+        "cell": cell.name,
+        "seed": seed,
+        "trials_per_row": trials,
+        "rows": rows,
+        "wall_s": round(wall, 1),
+        "versions": versions(),
+    }
+    return write_atomic(path, json.dumps(doc, indent=2) + "\n")
 
 
 def bar_chart(study: str, rows: list[dict], path: Path, title: str) -> Path:

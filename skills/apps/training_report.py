@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from skills.apps.cli import refuse_installed
 from skills.apps.training import Episode, train
 from skills.cell import Cell
 from skills.files import save_figure_atomic
@@ -57,9 +58,14 @@ def train_and_save(
     workers: int = 1,
     reward_kind: str = "paper",
 ) -> str:
-    """Train, write the policy file and its learning curve; return a summary."""
+    """Train, write the policy file and its learning curve; return a summary.
+
+    Raises:
+        ConfigError: the policy would go into the installed package's own cells.
+    """
     teach = load_teach(cell)
     out = Path(out) if out is not None else policy_path(cell)
+    refuse_installed(out, "--out FILE.json")
     out.parent.mkdir(parents=True, exist_ok=True)
     checkpoint = out.with_suffix(".checkpoint.json")
     if fresh and checkpoint.exists():

@@ -17,6 +17,7 @@ from skills.errors import ConfigError
 from skills.files import write_json_atomic
 from skills.rl.actions import N_ACTIONS, NAMES
 from skills.rl.encoding import N_STATES, index, state_of
+from skills.versions import versions
 
 FORMAT = "skills.policy"
 VERSION = 1
@@ -126,6 +127,7 @@ def save_policy(table: QTable, path: Path) -> Path:
             "actions": {"names": list(NAMES), "step": table.step},
             "made_by": table.made_by,
             "meta": table.meta,
+            "versions": versions(),
             "q": table.q.round(6).tolist(),
         },
     )

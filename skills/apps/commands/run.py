@@ -1,0 +1,254 @@
+"""Run a skill tree on the simulated cell: ``tools/run.py trees/insert.yaml --cell cells/ram.yaml``.
+
+``--robot franka --host ADDRESS`` runs it on a real Franka (or franky-sim) instead;
+``--motion-only`` keeps only the tree's moves (no camera, no contact). ``--demo robot`` runs
+the open-loop robot demo (above the slot, descend, press).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from skills.apps.cli import non_negative_int
+
+
+def _args(argv, prog=None):
+    parser = argparse.ArgumentParser(prog=prog, description=__doc__)
+    parser.add_argument("tree", nargs="?", type=Path, help="tree file (.yaml or .xml)")
+    parser.add_argument("--demo", choices=["robot"], help="robot: the open-loop robot demo")
+    parser.add_argument("--cell", type=Path, default=Path("cells/ram.yaml"), help="cell YAML file")
+    parser.add_argument(
+        "--seed", type=non_negative_int, default=0, help="seed of every random draw"
+    )
+    parser.add_argument(
+        "--policy",
+        help="policy file, or 'hand-made'; default: the cell's trained policy if it has one",
+    )
+    parser.add_argument("--fixed-board", action="store_true", help="leave the board where taught")
+    parser.add_argument("--runs", type=Path, default=Path("runs"), help="where run folders go")
+    parser.add_argument(
+        "--teach", type=Path, help="teach data folder (default: the cell's, cells/teach/<cell>)"
+    )
+    parser.add_argument("--quiet", action="store_true", help="do not draw the tree as it ticks")
+    parser.add_argument("--picture", type=Path, help="demo: also save a PNG of the cell")
+    parser.add_argument(
+        "--robot",
+        choices=["sim", "franka"],
+        default="sim",
+        help="sim: the MuJoCo cell (default); franka: a Franka FR3 (or franky-sim) at --host",
+    )
+    parser.add_argument("--host", help="the Franka's FCI address (with --robot franka)")
+    parser.add_argument(
+        "--camera",
+        choices=["none", "realsense", "scene"],
+        default="none",
+        help="franka: the wrist camera: realsense, or scene (the simulated cell rendered from "
+        "the arm's pose, for franky-sim); default none: only --motion-only or trees without "
+        "vision",
+    )
+    parser.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="inject a fault in simulation (repeatable): camera_dropout=0.3, camera_black=1, "
+        "camera_saturated=1, depth_holes=0.5, slot_occluded=true, wrench_spikes=100 [N], "
+        "wrench_drift=2 [N/s] (docs/faults.md)",
+    )
+    parser.add_argument(
+        "--motion-only",
+        action="store_true",
+        help="run only the tree's motion nodes (moves through free space)",
+    )
+    parser.add_argument(
+        "--json", action="store_true", help="print one JSON object as the last line"
+    )
+    args = parser.parse_args(argv)
+    if (args.tree is None) == (args.demo is None):
+        parser.error("give a tree file or --demo robot (one of them)")
+    if args.robot == "franka" and not args.host:
+        parser.error("--robot franka needs --host ADDRESS (the robot's FCI address)")
+    if args.robot == "franka" and args.demo:
+        parser.error("--demo runs in simulation only")
+    if args.host and args.robot != "franka":
+        parser.error("--host is for --robot franka")
+    if args.fault and (args.robot == "franka" or args.demo):
+        parser.error("--fault injects faults in a simulated run of a tree only")
+    return args
+
+
+def main(argv=None, prog: str | None = None) -> int:
+    args = _args(argv, prog)
+    from skills.apps.cli import load_cell_or_report, note_first_compile
+
+    cell = load_cell_or_report(args.cell)
+    if cell is None:
+        return 2
+    if args.fault:
+        from skills.errors import SkillsError
+        from skills.sim.faults import with_faults
+
+        try:
+            cell = with_faults(cell, args.fault)
+        except SkillsError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+    if args.tree is not None:
+        from skills import resources
+        from skills.errors import SkillsError
+
+        try:
+            args.tree = resources.find("trees", args.tree)
+        except SkillsError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+    note_first_compile(real_arm=args.robot == "franka")
+    if args.demo:
+        return _demo(cell, args)
+    if args.robot == "franka":
+        return _franka(cell, args)
+    return _tree(cell, args)
+
+
+def _shower(args):
+    """What draws the tree as it ticks (nothing with --quiet)."""
+    from skills.apps.display import tree_text
+
+    def show(root):
+        if not args.quiet:
+            print(tree_text(root) + "\n", flush=True)
+
+    return show
+
+
+def _franka(cell, args) -> int:
+    from skills.apps.hardware import run_on_franka
+    from skills.errors import SkillsError
+
+    show = _shower(args)
+
+    try:
+        result = run_on_franka(
+            cell,
+            args.tree,
+            args.host,
+            args.runs,
+            args.policy,
+            motion_only=args.motion_only,
+            camera=args.camera,
+            on_change=show,
+            teach_dir=args.teach,
+        )
+    except SkillsError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    x, y, z = (v * 1000 for v in result.final_xyz)
+    print(
+        f"{result.status}: {result.message}; {result.robot_s:.1f} s of robot time in "
+        f"{result.wall_s:.1f} s; tool point at ({x:.1f}, {y:.1f}, {z:.1f}) mm"
+    )
+    print(
+        f"control loop: {result.ticks} ticks, {result.late_ticks} late; compute per tick "
+        f"{result.client_us_median:.0f} us median, {result.client_us_p99:.0f} us p99; "
+        f"priority {result.priority}"
+    )
+    print(f"run folder: {result.run_dir} (log.jsonl, wrench.png, tree.png, summary.json)")
+    if args.json:
+        from dataclasses import asdict
+
+        print(json.dumps(asdict(result)))
+    return 0 if result.success else 1
+
+
+def _tree(cell, args) -> int:
+    from skills.apps.insertion import run_insertion
+    from skills.errors import SkillsError
+
+    show = _shower(args)
+
+    try:
+        result = run_insertion(
+            cell,
+            args.tree,
+            args.seed,
+            args.runs,
+            args.policy,
+            on_change=show,
+            moved=not args.fixed_board,
+            teach_dir=args.teach,
+            motion_only=args.motion_only,
+        )
+    except SkillsError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    dx, dy, yaw = result.board_offset
+    verdict = "SEATED" if result.seated_truth else "NOT SEATED"
+    if args.motion_only:
+        print(
+            f"MOTION PHASES {'DONE' if result.success else 'FAILED'}: {result.message}; "
+            f"{result.sim_s:.1f} s simulated in {result.wall_s:.1f} s"
+        )
+        print(f"run folder: {result.run_dir} (log.jsonl, wrench.png, tree.png, summary.json)")
+        return 0 if result.success else 1
+    print(
+        f"{verdict}: inserted depth {result.inserted_depth_mm:.2f} mm (seated at >= "
+        f"{cell.slot.success_depth * 1000:.1f} mm); the robot says "
+        f"{'seated' if result.success else 'not seated'}; board moved by "
+        f"({dx * 1000:.1f}, {dy * 1000:.1f}) mm, {yaw:.1f} deg; {result.steps} steps, "
+        f"{result.presses} presses; peak contact force {result.max_contact_force_n:.1f} N; "
+        f"{result.sim_s:.1f} s simulated in {result.wall_s:.1f} s"
+    )
+    print(f"tree: {result.message}")
+    print(f"policy: {result.policy}")
+    print(f"run folder: {result.run_dir} (log.jsonl, wrench.png, tree.png, summary.json)")
+    if args.json:
+        keys = (
+            "success",
+            "seated_truth",
+            "inserted_depth_mm",
+            "steps",
+            "presses",
+            "sim_s",
+            "wall_s",
+            "max_contact_force_n",
+            "run_dir",
+            "message",
+            "policy",
+        )
+        print(json.dumps({k: getattr(result, k) for k in keys}))
+    return 0 if result.success else 1
+
+
+def _demo(cell, args) -> int:
+    import numpy as np
+
+    from skills.apps.demo import run_robot_demo, save_picture
+    from skills.robot.mujoco import MujocoRobot
+
+    with MujocoRobot(cell, np.random.default_rng(args.seed)) as robot:
+        result = run_robot_demo(
+            cell, robot, log=lambda line: print(f"[{robot.state().time:6.2f} s] {line}")
+        )
+        if args.picture:
+            print(f"picture: {save_picture(robot, args.picture)}")
+    verdict = "SEATED" if result.seated_truth else "NOT SEATED"
+    print(
+        f"{verdict}: inserted depth {result.inserted_depth_mm:.2f} mm (seated at "
+        f">= {cell.slot.success_depth * 1000:.1f} mm); robot says "
+        f"{'seated' if result.seated_by_robot else 'not seated'}; press stopped on "
+        f"{result.press_reason}; peak contact force {result.max_contact_force_n:.1f} N; "
+        f"{result.sim_s:.1f} s simulated in {result.wall_s:.1f} s"
+    )
+    if args.json:
+        print(
+            json.dumps(
+                {
+                    k: (round(v, 4) if isinstance(v, float) else v)
+                    for k, v in result.__dict__.items()
+                }
+            )
+        )
+    return 0 if result.seated_truth else 1
