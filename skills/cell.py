@@ -15,7 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from skills.config import parse, spec
-from skills.transforms import pose_matrix
+from skills.control import fr3
+from skills.transforms import inverse, pose_matrix
 
 Vec3 = tuple[float, float, float]
 
@@ -483,7 +484,6 @@ def _check_relations(cell: Cell, src) -> None:
             f"must be < part.height ({part.height}) so the hand holds the part, "
             f"got {part.tcp_to_edge}",
         )
-    from skills.control import fr3
 
     margin = cell.safety.joint_margin
     for i, (q, link) in enumerate(zip(cell.home_q, fr3.LINKS, strict=True)):
@@ -566,8 +566,6 @@ DETAILED_VIEW_ANGLE = 3.0  # [deg] its insertion axis off the slot's
 
 def _check_detailed_view(cell: Cell, src) -> None:
     """The detailed view must hold the part over the slot, along the slot's axis."""
-    from skills.transforms import inverse
-
     # The edge's pose in the slot frame, for the taught detailed view.
     edge = inverse(cell.slot_in_board()) @ cell.taught.detailed_view.matrix()
     edge[:3, 3] += edge[:3, 2] * cell.part.tcp_to_edge

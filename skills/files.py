@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import shutil
@@ -35,8 +36,6 @@ def write_atomic(path: Path, data: bytes | str) -> Path:
 
 def save_figure_atomic(fig, path: Path, dpi: int = 110) -> Path:
     """Save a matplotlib figure as PNG, atomically (a crash leaves the old picture or none)."""
-    import io
-
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=dpi)
     return write_atomic(path, buffer.getvalue())

@@ -56,3 +56,40 @@ def ram_robot(ram_cell, ram_model, rng):
 
     with MujocoRobot(ram_cell, rng, model=ram_model) as robot:
         yield robot
+
+
+def pytest_addoption(parser):
+    parser.addoption(
+        "--hardware", action="store_true", help="also run the tests that need a physical robot"
+    )
+
+
+def pytest_collection_modifyitems(config, items):
+    """Mark franky-sim's tests ``sim`` too (it simulates the arm in MuJoCo); deselect the
+    tests that need a physical robot unless ``--hardware`` is given."""
+    for item in items:
+        if item.get_closest_marker("franky") is not None:
+            item.add_marker(pytest.mark.sim)
+    if config.getoption("--hardware"):
+        return
+    kept = [item for item in items if item.get_closest_marker("hardware") is None]
+    if len(kept) < len(items):
+        config.hook.pytest_deselected(items=[i for i in items if i not in kept])
+        items[:] = kept
+
+
+@pytest.fixture(autouse=True)
+def _mujoco_only_in_sim_tests(request, monkeypatch):
+    """A test that builds the MuJoCo cell must be marked ``sim`` (so ``-m "not sim"`` is the
+    fast suite): building one in an unmarked test fails it, naming the mark to add."""
+    if request.node.get_closest_marker("sim") is not None:
+        return
+    import skills.robot.mujoco
+    import skills.sim.scene
+
+    def refuse(*args, **kwargs):
+        raise AssertionError(f"{request.node.nodeid} builds the MuJoCo cell: mark it sim")
+
+    monkeypatch.setattr(skills.sim.scene, "build_model", refuse)
+    monkeypatch.setattr(skills.robot.mujoco, "build_model", refuse)
+    monkeypatch.setattr(skills.robot.mujoco.MujocoRobot, "__init__", refuse)

@@ -117,6 +117,7 @@ def test_observer_converges_to_a_constant_external_torque():
     np.testing.assert_allclose(out, tau_ext, atol=1e-6)
 
 
+@pytest.mark.sim
 def test_joint_torque_sensor_is_the_link_side_torque(ram_robot, ram_cell):
     """MuJoCo's torque sensors read motor + damping + friction - armature * acceleration."""
     robot = ram_robot

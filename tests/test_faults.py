@@ -34,6 +34,7 @@ def _run(cell, faults, tmp_path, seed=0):
         ("depth_holes=0.9", "has depth: check the camera's range and what it sees"),
     ],
 )
+@pytest.mark.sim
 def test_a_camera_that_shows_nothing_stops_the_rough_locate_before_any_contact(
     ram_cell, tmp_path, fault, reason
 ):
@@ -44,12 +45,14 @@ def test_a_camera_that_shows_nothing_stops_the_rough_locate_before_any_contact(
     assert last["result"] == "FAILURE" and reason in last["message"]
 
 
+@pytest.mark.sim
 def test_a_camera_that_drops_some_frames_is_waited_through(ram_cell, tmp_path):
     result, last = _run(ram_cell, ["camera_dropout=0.3"], tmp_path)
     assert result.success and result.seated_truth
     assert last == {"t": last["t"], "result": "SUCCESS", "message": "insert: done"}
 
 
+@pytest.mark.sim
 def test_with_the_slot_occluded_the_robot_never_claims_a_part_it_did_not_seat(
     ram_cell, ram_model, tmp_path
 ):
@@ -72,6 +75,7 @@ def test_with_the_slot_occluded_the_robot_never_claims_a_part_it_did_not_seat(
     assert last["result"] == ("SUCCESS" if result.success else "FAILURE")
 
 
+@pytest.mark.sim
 def test_the_fine_insert_without_a_camera_names_it_when_it_gives_up(ram_cell):
     import numpy as np
     import py_trees
@@ -120,6 +124,7 @@ def test_a_bad_fault_setting_is_one_clear_error(ram_cell, setting, says):
     assert says in str(info.value) and "\n" not in str(info.value)
 
 
+@pytest.mark.sim
 def test_a_spike_in_the_wrench_estimate_stops_the_motion_like_a_collision(ram_cell, tmp_path):
     result, last = _run(ram_cell, ["wrench_spikes=100"], tmp_path)
     reason = "force limit: the estimated contact force reached 100"
@@ -128,6 +133,7 @@ def test_a_spike_in_the_wrench_estimate_stops_the_motion_like_a_collision(ram_ce
     assert last["result"] == "FAILURE" and reason in last["message"]
 
 
+@pytest.mark.sim
 def test_a_drifting_force_bias_is_caught_before_the_part_touches_anything(ram_cell, tmp_path):
     result, last = _run(ram_cell, ["wrench_drift=2"], tmp_path)
     assert not result.success and not result.seated_truth
@@ -136,6 +142,7 @@ def test_a_drifting_force_bias_is_caught_before_the_part_touches_anything(ram_ce
     assert last["result"] == "FAILURE"
 
 
+@pytest.mark.sim
 def test_a_slow_drift_is_tared_away(ram_cell, tmp_path):
     result, _ = _run(ram_cell, ["wrench_drift=0.5"], tmp_path)  # 5 N by the fine insert
     assert result.success and result.seated_truth
@@ -170,6 +177,7 @@ def test_the_wrong_part_and_a_jam_exist_only_in_a_faulty_model(ram_cell):
         ("jammed_part=0.002", 0.002),
     ],
 )
+@pytest.mark.sim
 def test_a_part_that_cannot_go_in_ends_held_with_the_reason(ram_cell, tmp_path, fault, stops_at):
     result, last = _run(ram_cell, [fault], tmp_path)
     assert not result.success and not result.seated_truth

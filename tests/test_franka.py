@@ -162,6 +162,7 @@ def _motion_phases(robot, cell, teach):
     return result, robot.state().pose_ee_in_base.copy()
 
 
+@pytest.mark.sim
 def test_the_insertion_trees_motion_phases_run_the_same_on_both_backends(
     franky, ram_cell, ram_model
 ):
@@ -195,6 +196,7 @@ def test_no_robot_at_the_address_is_one_clear_error(ram_cell):
     assert time.perf_counter() - start < 30.0
 
 
+@pytest.mark.sim
 def test_teach_and_pbvs_run_through_the_franka_backend_and_its_camera(franky, ram_cell, tmp_path):
     from skills.apps.runner import run_tree
     from skills.apps.teach import teach_on_franka

@@ -19,7 +19,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from skills.cell import Cell, load_cell
+from skills.cell import load_cell
 from skills.errors import ConfigError
 from skills.trees import load_tree
 
@@ -162,6 +162,32 @@ def nonfinite(value, where: str = "cell"):
             yield from nonfinite(item, f"{where}[{i}]")
 
 
+BOUNDS = {"gt": lambda v, b: v > b, "ge": lambda v, b: v >= b, "lt": lambda v, b: v < b}
+BOUNDS["le"] = lambda v, b: v <= b
+
+
+def out_of_bounds(value, where: str = "cell"):
+    """Yield where a loaded config holds a number outside its field's declared limits."""
+    if not dataclasses.is_dataclass(value):
+        return
+    for field in dataclasses.fields(value):
+        item = getattr(value, field.name)
+        numbers = item if isinstance(item, (list, tuple)) else [item]
+        for n in numbers:
+            if isinstance(n, (int, float)) and not isinstance(n, bool):
+                for kind, holds in BOUNDS.items():
+                    bound = field.metadata.get(kind)
+                    if bound is not None and not holds(n, bound):
+                        yield f"{where}.{field.name}"
+        yield from out_of_bounds(item, f"{where}.{field.name}")
+
+
+def test_out_of_bounds_finds_a_value_past_its_limit(ram_cell):
+    slot = dataclasses.replace(ram_cell.slot, clearance=-0.0002)  # declared > 0
+    assert list(out_of_bounds(dataclasses.replace(ram_cell, slot=slot))) == ["cell.slot.clearance"]
+    assert list(out_of_bounds(ram_cell)) == []
+
+
 def test_nonfinite_finds_a_nan_deep_in_a_cell(ram_cell):
     part = dataclasses.replace(ram_cell.part, mass=float("nan"))
     assert list(nonfinite(dataclasses.replace(ram_cell, part=part))) == ["cell.part.mass"]
@@ -173,9 +199,9 @@ def test_nonfinite_finds_a_nan_deep_in_a_cell(ram_cell):
 def test_a_mutated_cell_file_loads_or_names_its_line(data):
     path = _write("ram.yaml", mutate(RAM_TEXT, data))
     cell = expect_config_or_one_line(load_cell, path)
-    assert cell is None or isinstance(cell, Cell)
-    if cell is not None:  # what loads is a usable cell: no NaN or infinity anywhere in it
+    if cell is not None:  # what loads is a usable cell: finite, and every number in its limits
         assert list(nonfinite(cell)) == []
+        assert list(out_of_bounds(cell)) == []
 
 
 @FUZZ

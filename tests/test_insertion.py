@@ -12,6 +12,7 @@ from skills.teach_data import load_teach
 from tests.conftest import ROOT
 
 
+@pytest.mark.sim
 @pytest.mark.parametrize("cell_name", ["ram", "ssd"])
 def test_teach_then_insert(cell_name, request, tmp_path):
     cell = request.getfixturevalue(f"{cell_name}_cell")
@@ -29,14 +30,15 @@ def test_teach_then_insert(cell_name, request, tmp_path):
     assert (run / "wrench.png").exists() and (run / "tree.png").exists()
     lines = (run / "log.jsonl").read_text().splitlines()
     assert len(lines) > 100
+    header = json.loads(lines[0])["header"]
+    assert header["seed"] == 1 and header["versions"]["mujoco"]  # what made the run, first
     assert {"t", "changed", "pose", "wrench", "truth"} <= json.loads(lines[-2]).keys()
-    assert json.loads(lines[-1]) == {
-        "t": json.loads(lines[-1])["t"],
-        "result": "SUCCESS",
-        "message": result.message,
-    }
+    last = json.loads(lines[-1])
+    assert (last["result"], last["message"]) == ("SUCCESS", result.message)
+    assert last["t"] == pytest.approx(result.sim_s, abs=0.001)  # the run's robot time, ended
 
 
+@pytest.mark.sim
 def test_teach_refuses_to_overwrite(ram_cell, tmp_path):
     from skills.errors import ConfigError
 

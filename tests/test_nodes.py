@@ -79,6 +79,7 @@ def robot_for(cell, teach, seed, board=None, model=None):
     )
 
 
+@pytest.mark.sim
 def test_move_to_pose_reaches_the_taught_global_view(ram_cell, ram_model, ram_teach):
     with robot_for(ram_cell, ram_teach, 1, model=ram_model) as robot:
         node = make(MoveToPose, pose="global_view")
@@ -105,6 +106,7 @@ def taught_view_on(board, cell, teach):
     return board @ inverse(cell.board.pose.matrix()) @ teach.T_global
 
 
+@pytest.mark.sim
 @pytest.mark.parametrize("dx, dy, yaw", [(0.03, 0.0, 10.0), (-0.02, 0.02, -10.0)])
 def test_pbvs_converges_to_the_taught_view(ram_cell, ram_model, ram_teach, dx, dy, yaw):
     board = moved_board(ram_cell, dx, dy, yaw)
@@ -122,6 +124,7 @@ def test_pbvs_converges_to_the_taught_view(ram_cell, ram_model, ram_teach, dx, d
     assert np.linalg.norm(correction[:3, 3] - expected[:3, 3]) < 2 * PBVS_ATOL + 0.003
 
 
+@pytest.mark.sim
 def test_pbvs_fails_with_a_reason_when_the_board_is_out_of_view(ram_cell, ram_model, ram_teach):
     board = moved_board(ram_cell, 0.0, 0.6, 0.0)  # far outside the camera's view
     with robot_for(ram_cell, ram_teach, 3, board=board, model=ram_model) as robot:
@@ -133,6 +136,7 @@ def test_pbvs_fails_with_a_reason_when_the_board_is_out_of_view(ram_cell, ram_mo
     assert "inliers" in node.feedback_message
 
 
+@pytest.mark.sim
 def test_move_via_recorded_transform_lands_over_the_slot(ram_cell, ram_model, ram_teach):
     board = moved_board(ram_cell, 0.02, -0.01, 5.0)
     with robot_for(ram_cell, ram_teach, 4, board=board, model=ram_model) as robot:
@@ -146,6 +150,7 @@ def test_move_via_recorded_transform_lands_over_the_slot(ram_cell, ram_model, ra
     assert depth < 0  # the part is still above the opening
 
 
+@pytest.mark.sim
 def test_press_stops_on_force_on_the_board(ram_cell, ram_robot):
     # Beside the slot, 1 mm over the board (the opening is 8 mm above it).
     ram_robot.reset_to_pose(ram_robot.slot_pose() @ ram_cell.ee_in_slot(-0.007, dy=0.02))
@@ -156,6 +161,7 @@ def test_press_stops_on_force_on_the_board(ram_cell, ram_robot):
     assert bb.get("/w")[2] == pytest.approx(-ram_cell.press.force, abs=2.0)
 
 
+@pytest.mark.sim
 def test_press_stops_on_travel_in_free_space(ram_cell, ram_robot):
     node = make(InvestigativePress, max_travel=0.002, reason="{why}", travel="{travel}")
     assert run(node, ram_robot, cell=ram_cell) is Status.SUCCESS
@@ -182,6 +188,7 @@ def press_moment(cell, teach, dx, force):
         return py_trees.blackboard.Blackboard.get("/w")[4]
 
 
+@pytest.mark.sim
 def test_investigative_press_makes_the_moment_readable(ram_cell, ram_teach):
     """The paper's Fig. 5: pressed onto one end of the slot, the part's moment My tells the
     side only when pressed hard: at 5 N it is within noise of the 0.4 Nm threshold, at 25 N
@@ -218,6 +225,7 @@ def fine_insert(cell, model, teach, seed, policy, max_steps):
         return status, robot.truth().inserted_depth, node
 
 
+@pytest.mark.sim
 def test_fine_insert_seats_from_a_few_mm_off(ram_cell, ram_model, ram_teach):
     """From 2-3 mm off in x and y (the paper's ablation start), within its 10 steps.
 
@@ -234,6 +242,7 @@ def test_fine_insert_seats_from_a_few_mm_off(ram_cell, ram_model, ram_teach):
     assert seated >= FINE_MIN_SEATED
 
 
+@pytest.mark.sim
 def test_fine_insert_step_limit_ends_a_bad_policy(ram_cell, ram_model, ram_teach):
     q = np.zeros((3**6, 6))
     q[:, 5] = 1.0  # always back out (-z)
@@ -245,6 +254,7 @@ def test_fine_insert_step_limit_ends_a_bad_policy(ram_cell, ram_model, ram_teach
     assert depth < ram_cell.slot.success_depth
 
 
+@pytest.mark.sim
 def test_retreat_backs_off_along_the_insertion_axis(ram_cell, ram_robot):
     start = ram_robot.state().pose_ee_in_base.copy()
     node = make(Retreat, distance=0.01)
@@ -254,6 +264,7 @@ def test_retreat_backs_off_along_the_insertion_axis(ram_cell, ram_robot):
     assert np.linalg.norm(moved[:2, 3]) < RETREAT_ATOL
 
 
+@pytest.mark.sim
 @pytest.mark.parametrize("inserted, expected", [(True, Status.SUCCESS), (False, Status.FAILURE)])
 def test_is_inserted_reads_the_fine_insert_verdict(ram_cell, ram_robot, inserted, expected):
     bb = py_trees.blackboard.Blackboard
@@ -265,6 +276,7 @@ def test_is_inserted_reads_the_fine_insert_verdict(ram_cell, ram_robot, inserted
         assert "not seated (depth 0.2 mm" in node.feedback_message
 
 
+@pytest.mark.sim
 def test_teach_capture_records_the_frame_and_pose(ram_cell, ram_robot):
     ram_robot.reset_to_pose(taught_pose("global_view", ram_cell, None))
     node = make(TeachCapture, view="global", frame="{frame}")
@@ -275,6 +287,7 @@ def test_teach_capture_records_the_frame_and_pose(ram_cell, ram_robot):
     np.testing.assert_allclose(frame.pose_ee_in_base, ram_robot.state().pose_ee_in_base, atol=1e-3)
 
 
+@pytest.mark.sim
 def test_teach_capture_refuses_a_blank_frame(ram_cell, ram_robot, monkeypatch):
     real = ram_robot.capture
 
@@ -302,6 +315,7 @@ def test_board_draw_stays_within_the_cell_ranges(ram_cell):
         assert abs(dx) <= r.xy and abs(dy) <= r.xy and abs(yaw) <= r.yaw_deg
 
 
+@pytest.mark.sim
 def test_direct_insert_seats_an_aligned_part(ram_cell, ram_model, ram_teach):
     cell = without_friction(ram_cell)  # an exactly aligned start
     with robot_for(cell, ram_teach, 6) as robot:
@@ -311,6 +325,7 @@ def test_direct_insert_seats_an_aligned_part(ram_cell, ram_model, ram_teach):
         assert robot.truth().seated(cell)
 
 
+@pytest.mark.sim
 def test_direct_insert_fails_when_off_the_slot(ram_cell, ram_model, ram_teach):
     with robot_for(ram_cell, ram_teach, 6, model=ram_model) as robot:
         start = robot.slot_pose() @ ram_cell.ee_in_slot(ram_cell.taught.approach_height, dy=0.002)
@@ -321,6 +336,7 @@ def test_direct_insert_fails_when_off_the_slot(ram_cell, ram_model, ram_teach):
         assert not py_trees.blackboard.Blackboard.get("/inserted")
 
 
+@pytest.mark.sim
 def test_spiral_search_finds_the_slot_from_a_millimetre_off(ram_cell, ram_model, ram_teach):
     with robot_for(ram_cell, ram_teach, 7, model=ram_model) as robot:
         start = robot.slot_pose() @ ram_cell.ee_in_slot(0.002, dx=0.0004, dy=0.0012)
@@ -331,6 +347,7 @@ def test_spiral_search_finds_the_slot_from_a_millimetre_off(ram_cell, ram_model,
         assert robot.truth().seated(ram_cell)
 
 
+@pytest.mark.sim
 def test_spiral_search_fails_when_the_slot_is_beyond_its_radius(ram_cell, ram_model, ram_teach):
     with robot_for(ram_cell, ram_teach, 7, model=ram_model) as robot:
         start = robot.slot_pose() @ ram_cell.ee_in_slot(0.002, dx=0.0, dy=0.008)
@@ -342,6 +359,7 @@ def test_spiral_search_fails_when_the_slot_is_beyond_its_radius(ram_cell, ram_mo
         assert not robot.truth().seated(ram_cell)
 
 
+@pytest.mark.sim
 def test_spiral_press_follows_an_archimedean_spiral(ram_cell, ram_robot):
     """In free space (no drop), the tool point's path: radius = pitch x turns."""
     start = ram_robot.state().pose_ee_in_base.copy()
@@ -367,6 +385,7 @@ def test_baseline_trees_load(name):
     assert root.name == name
 
 
+@pytest.mark.sim
 def test_dynamic_alpha_gives_vision_more_weight_far_from_the_slot(ram_cell, ram_robot):
     node = make(ResidualRLFineInsert, alpha=0.5, alpha_far=0.1, alpha_range=0.002)
     node.setup(robot=ram_robot, cell=ram_cell, rng=np.random.default_rng(0), teach=1, policy=1)
@@ -378,6 +397,7 @@ def test_dynamic_alpha_gives_vision_more_weight_far_from_the_slot(ram_cell, ram_
     assert fixed._alpha(np.array([0.003, 0, 0, 0, 0, 0])) == 0.5
 
 
+@pytest.mark.sim
 def test_dynamic_alpha_falls_back_to_the_cells_schedule(ram_cell, ram_robot):
     rl = dataclasses.replace(ram_cell.rl, alpha=0.4, alpha_far=0.0, alpha_range=0.002)
     cell = dataclasses.replace(ram_cell, rl=rl)
@@ -398,6 +418,7 @@ def _global_view_at(cell, xyz, workspace_high=None):
     )
 
 
+@pytest.mark.sim
 def test_move_to_pose_fails_when_the_pose_is_out_of_reach(ram_cell, ram_model):
 
     far = _global_view_at(ram_cell, (0.0, 0.173, 1.4), workspace_high=(0.8, 0.4, 2.0))
@@ -407,6 +428,7 @@ def test_move_to_pose_fails_when_the_pose_is_out_of_reach(ram_cell, ram_model):
     assert "short of global_view" in node.feedback_message
 
 
+@pytest.mark.sim
 def test_move_to_pose_refuses_a_pose_outside_the_workspace(ram_cell, ram_robot):
     start = ram_robot.state().pose_ee_in_base[:3, 3].copy()
     node = make(MoveToPose, pose="global_view")
@@ -427,6 +449,7 @@ def test_move_to_pose_refuses_a_pose_outside_the_workspace(ram_cell, ram_robot):
         (MoveToPose, "timeout", -5.0),
     ],
 )
+@pytest.mark.sim
 def test_out_of_range_parameters_are_refused_at_setup(ram_cell, ram_robot, cls, port, value):
     from skills.errors import SkillsError
 

@@ -17,6 +17,9 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 EPISODES, MAX_STEPS, SEED = 24, 3, 5
 
+# every test here runs the simulated cell, in this process or in the tools it starts
+pytestmark = pytest.mark.sim
+
 
 def _start(args: list[str]) -> subprocess.Popen:
     return subprocess.Popen(

@@ -104,6 +104,7 @@ def test_missing_policy_names_the_command(ram_cell, tmp_path):
         load_policy(tmp_path / "none.json", ram_cell)
 
 
+@pytest.mark.sim
 def test_interrupted_training_resumes_to_the_same_table(ram_cell, tmp_path, monkeypatch):
     monkeypatch.setattr(training, "CHECKPOINT_EVERY", 2)
     teach = load_teach(ram_cell)

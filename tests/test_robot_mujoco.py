@@ -36,10 +36,12 @@ def above_slot(robot, cell, height):
     return robot.slot_pose() @ cell.ee_in_slot(height)
 
 
+@pytest.mark.sim
 def test_satisfies_robot_protocol(ram_robot):
     assert isinstance(ram_robot, Robot)
 
 
+@pytest.mark.sim
 def test_holds_pose_under_gravity(ram_robot):
     start = ram_robot.state().pose_ee_in_base[:3, 3].copy()
     ram_robot.advance(2.0)
@@ -47,6 +49,7 @@ def test_holds_pose_under_gravity(ram_robot):
     assert drift < HOLD_ATOL
 
 
+@pytest.mark.sim
 def test_one_cm_step_settles_without_overshoot(ram_robot):
     start = ram_robot.state().pose_ee_in_base.copy()
     goal = start.copy()
@@ -62,6 +65,7 @@ def test_one_cm_step_settles_without_overshoot(ram_robot):
     assert final < STEP_FINAL_ATOL
 
 
+@pytest.mark.sim
 def test_relative_move_is_in_the_ee_frame(ram_robot):
     start = ram_robot.state().pose_ee_in_base.copy()
     ram_robot.move_relative(np.array([0.0, 0.0, 0.01, 0.0, 0.0, 0.0]))
@@ -80,6 +84,7 @@ def peak_speed(robot, seconds):
     return peak
 
 
+@pytest.mark.sim
 @pytest.mark.parametrize("direction", [(0.0, 0.0, 1.0), (1.0, 0.0, 0.0), (0.6, -0.8, 0.0)])
 def test_a_move_in_contact_is_braked_past_its_speed_through_the_hold_after_it(ram_robot, direction):
     """A set-point 3 mm ahead, as a step's push stored against the board: braked, the tool
@@ -96,6 +101,7 @@ def test_a_move_in_contact_is_braked_past_its_speed_through_the_hold_after_it(ra
     assert peak_speed(ram_robot, 1.0) > 2 * cap
 
 
+@pytest.mark.sim
 def test_a_spirals_slide_across_its_axis_is_braked_past_its_cap(ram_robot):
     """The brake of a spiral press: only the speed across the press axis past the cap."""
     s = ram_robot._loop
@@ -110,6 +116,7 @@ def test_a_spirals_slide_across_its_axis_is_braked_past_its_cap(ram_robot):
     assert not s.ff.any()
 
 
+@pytest.mark.sim
 def test_estimates_a_known_external_wrench(ram_robot):
     robot = ram_robot
     robot.advance(0.5)
@@ -131,6 +138,7 @@ def test_estimates_a_known_external_wrench(ram_robot):
     np.testing.assert_allclose(change[3:], expected[3:], atol=MOMENT_ATOL)
 
 
+@pytest.mark.sim
 def test_press_stops_at_force_against_the_board(ram_cell, ram_model, rng):
     with MujocoRobot(ram_cell, rng, model=ram_model) as robot:
         # Over the board, away from the slot: the part lands on the board surface.
@@ -148,6 +156,7 @@ def test_press_stops_at_force_against_the_board(ram_cell, ram_model, rng):
     assert result.wrench_ee[2] == pytest.approx(-ram_cell.press.force, abs=PRESS_FORCE_ATOL)
 
 
+@pytest.mark.sim
 def test_press_stops_at_travel_in_free_space(ram_robot, ram_cell):
     press = ram_cell.press
     ram_robot.press(press.force, press.max_travel, press.duration)
@@ -157,6 +166,7 @@ def test_press_stops_at_travel_in_free_space(ram_robot, ram_cell):
     assert ram_robot.truth().max_contact_force == 0.0
 
 
+@pytest.mark.sim
 def test_press_stops_at_timeout(ram_robot):
     ram_robot.press(25.0, 0.5, 0.05)
     assert run(ram_robot).reason == "timeout"
@@ -177,6 +187,7 @@ def descend(cell, model, rng, dx=0.0, dy=0.0, tilt_deg=0.0):
         return robot.truth()
 
 
+@pytest.mark.sim
 def test_aligned_part_slides_in(ram_cell, ram_model, rng):
     truth = descend(ram_cell, ram_model, rng)
     assert truth.seated(ram_cell)
@@ -187,6 +198,7 @@ def test_aligned_part_slides_in(ram_cell, ram_model, rng):
     [(0.0, 0.0008, 0.0), (0.0, -0.0008, 0.0), (0.0, 0.0, 2.0), (0.001, 0.0, 0.0)],
     ids=["0.8mm-across", "-0.8mm-across", "2deg-tilt", "1mm-along"],
 )
+@pytest.mark.sim
 def test_misaligned_part_jams(ram_cell, ram_model, rng, dx, dy, tilt_deg):
     """Past the lead-in (0.15 mm of clearance, the 0.3 mm chamfer, the edge's rounded corners):
     on the wall top. The part hangs 0.17 mm toward -y of where the hand is sent, so -0.6 mm
@@ -201,6 +213,7 @@ def test_misaligned_part_jams(ram_cell, ram_model, rng, dx, dy, tilt_deg):
     [("ram", 0.0, -0.0003), ("ssd", 0.00023, 0.0), ("ssd", -0.00023, 0.0)],
     ids=["ram-0.3mm-across", "ssd-0.23mm-along", "ssd--0.23mm-along"],
 )
+@pytest.mark.sim
 def test_the_lead_in_guides_a_part_a_little_off(request, rng, cell_name, dx, dy):
     """Past the clearance (RAM, across) or the key's play (SSD, along), within the chamfers.
 
@@ -219,6 +232,7 @@ def test_the_lead_in_guides_a_part_a_little_off(request, rng, cell_name, dx, dy)
     assert truth.seated(cell)
 
 
+@pytest.mark.sim
 def test_without_the_lead_in_the_key_stops_the_same_part(ssd_cell, rng):
     import dataclasses
 
@@ -229,6 +243,7 @@ def test_without_the_lead_in_the_key_stops_the_same_part(ssd_cell, rng):
     assert not truth.seated(square)
 
 
+@pytest.mark.sim
 def test_a_reset_robot_runs_a_trial_as_a_fresh_one(ram_cell, ram_model):
     """No state leaks between trials: what ran before a reset does not change what follows."""
 
@@ -251,6 +266,7 @@ def test_a_reset_robot_runs_a_trial_as_a_fresh_one(ram_cell, ram_model):
     np.testing.assert_array_equal(w_used, w_fresh)
 
 
+@pytest.mark.sim
 def test_a_new_pick_moves_the_part_in_the_hand_not_the_hand(ram_cell, ram_model):
     """The grasp error is hidden: the tool point and the camera stay put, the part's edge moves."""
     bound = np.asarray(ram_cell.uncertainty.grasp.translation)
@@ -299,6 +315,7 @@ def _with_safety(cell, **changes):
     return dataclasses.replace(cell, safety=dataclasses.replace(cell.safety, **changes))
 
 
+@pytest.mark.sim
 def test_a_press_past_the_force_limit_stops_and_holds_with_the_reason(ram_cell, ram_model, rng):
     cell = _with_safety(ram_cell, max_force=15.0)
     with MujocoRobot(cell, rng, model=ram_model) as robot:
@@ -320,6 +337,7 @@ def test_a_press_past_the_force_limit_stops_and_holds_with_the_reason(ram_cell, 
         assert run(robot).reason == "reached"
 
 
+@pytest.mark.sim
 def test_a_press_out_of_the_workspace_stops_at_its_edge(ram_cell, ram_model, rng):
     from skills.control.model import ArmModel
 
@@ -340,6 +358,7 @@ def test_a_press_out_of_the_workspace_stops_at_its_edge(ram_cell, ram_model, rng
         assert robot.state().pose_ee_in_base[2, 3] > low + 0.004
 
 
+@pytest.mark.sim
 def test_a_move_to_a_goal_outside_the_workspace_is_refused(ram_robot, ram_cell):
     start = ram_robot.state().pose_ee_in_base.copy()
     goal = start.copy()
@@ -352,6 +371,7 @@ def test_a_move_to_a_goal_outside_the_workspace_is_refused(ram_robot, ram_cell):
     assert np.linalg.norm(ram_robot.state().pose_ee_in_base[:3, 3] - start[:3, 3]) < HOLD_ATOL
 
 
+@pytest.mark.sim
 def test_a_motion_faster_than_the_speed_limit_stops(ram_cell, ram_model, rng):
     cell = _with_safety(ram_cell, max_speed=0.05)  # (a file would be refused: moves plan 0.15)
     with MujocoRobot(cell, rng, model=ram_model) as robot:
@@ -362,6 +382,7 @@ def test_a_motion_faster_than_the_speed_limit_stops(ram_cell, ram_model, rng):
         assert "safety.max_speed of 0.05 m/s" in result.reason
 
 
+@pytest.mark.sim
 def test_a_joint_driven_to_its_margin_stops_inside_its_end_and_only_a_move_back_runs(
     ram_cell, ram_model, rng
 ):
@@ -411,6 +432,7 @@ def test_the_joint_margin_is_measured_from_each_joints_own_ends():
     )
 
 
+@pytest.mark.sim
 def test_part_faults_need_a_model_of_their_own(ram_cell, ram_model, rng):
     from skills.sim.faults import with_faults
 
@@ -419,6 +441,7 @@ def test_part_faults_need_a_model_of_their_own(ram_cell, ram_model, rng):
         MujocoRobot(cell, rng, model=ram_model, faults=True)
 
 
+@pytest.mark.sim
 def test_a_part_landing_on_the_chamfers_very_top_slides_in_on_its_rounded_corner(
     ram_cell, ram_model, rng
 ):

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import pytest
 
+
+@pytest.mark.sim
 def test_a_short_soak_repeats_its_first_trial_last_and_reads_memory(ram_cell):
     from skills.apps.bench import bench_soak
 

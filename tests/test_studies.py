@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from skills.apps import studies
 
@@ -24,6 +25,7 @@ def test_trial_seeds_are_distinct_and_depend_only_on_their_coordinates():
     assert studies.trial_seed(5, "no_vision", "-", 0) == [5, 0, 0, 0]
 
 
+@pytest.mark.sim
 def test_ablation_runs_every_row_and_writes_its_outputs(ram_cell, tmp_path):
     trials, wall = studies.run_study("ablation", ram_cell, 1, 0, 1, policy="hand-made")
     rows = studies.summarise(trials, ram_cell.safety.max_force)
@@ -84,6 +86,7 @@ def test_the_no_vision_and_no_rl_rows_turn_the_cells_schedule_off(ram_cell):
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@pytest.mark.sim
 def test_parts_that_slip_into_the_opening_stay_under_the_force_limit(ram_cell):
     """Trials that pass the limit without the brakes (docs/results.md), on the shipped table
     and edge: in 75, 147 and 182 the part, pushed by a step's set-point 1.3-1.5 mm ahead,

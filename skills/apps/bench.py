@@ -3,6 +3,13 @@ tick time, bare physics speed of the same model, RGB-D frame time."""
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import gc
+import multiprocessing
+import os
+import shutil
+import tempfile
 import time
 from pathlib import Path
 
@@ -10,9 +17,18 @@ import mujoco
 import numpy as np
 
 from skills import resources
+from skills.apps.insertion import run_insertion
 from skills.apps.runner import TREE_PERIOD
 from skills.cell import Cell
+from skills.errors import RobotError
+from skills.robot.franka import FrankaRobot
+from skills.robot.franka_loop import bare_loop
+from skills.robot.franky_sim import FrankySim
 from skills.robot.mujoco import MujocoRobot
+from skills.transforms import inverse, pose_matrix
+from skills.vision.features import match
+from skills.vision.geometry import ransac_rigid
+from skills.vision.pbvs import inlier_threshold, keyframe, locate
 
 
 def _press_into_contact(robot: MujocoRobot, cell: Cell) -> None:
@@ -91,11 +107,6 @@ def bench_vision(cell: Cell, frames: int = 20, seed: int = 0) -> dict:
     the cell's depth noise and calibration error; the taught view is a keyframe made once, as a
     node does. The split times the steps of one locate one by one on the same frames.
     """
-    from skills.transforms import inverse, pose_matrix
-    from skills.vision.features import match
-    from skills.vision.geometry import ransac_rigid
-    from skills.vision.pbvs import inlier_threshold, keyframe, locate
-
     rng = np.random.default_rng(seed)
     with MujocoRobot(cell, rng) as robot:
         taught_pose = cell.board.pose.matrix() @ cell.taught.global_view.matrix()
@@ -160,10 +171,6 @@ def bench_franka(cell: Cell, host: str | None, seconds: float = 10.0) -> dict:
     and a second session that computes nothing measures how late the server's own ticks come
     (``server_late_ticks_ratio``): the share of late ticks the client cannot be blamed for.
     """
-    import contextlib
-
-    from skills.robot.franky_sim import FrankySim
-
     with contextlib.ExitStack() as stack:
         server = None
         if host is None:
@@ -179,10 +186,6 @@ def bench_franka(cell: Cell, host: str | None, seconds: float = 10.0) -> dict:
 
 
 def _bare_loop(host: str, seconds: float) -> tuple[int, int, float]:
-    import multiprocessing
-
-    from skills.errors import RobotError
-    from skills.robot.franka_loop import bare_loop
 
     ctx = multiprocessing.get_context("spawn")
     mine, theirs = ctx.Pipe()
@@ -206,9 +209,6 @@ def _bare_loop(host: str, seconds: float) -> tuple[int, int, float]:
 
 
 def _hold_on_franka(cell: Cell, host: str, seconds: float) -> dict:
-    import time
-
-    from skills.robot.franka import FrankaRobot
 
     with FrankaRobot(cell, host) as robot:
         robot.advance(0.2)  # settle on the first set-point
@@ -242,11 +242,6 @@ def _rss_mb() -> float:
     """This process's resident memory now [MB] (Linux), after a garbage collection and after
     the C allocator has handed its free pages back (glibc ``malloc_trim``, where there is one):
     the memory in use, not what the allocator happens to keep."""
-    import contextlib
-    import ctypes
-    import gc
-    import os
-
     gc.collect()
     with contextlib.suppress(OSError, AttributeError):
         ctypes.CDLL("libc.so.6").malloc_trim(0)
@@ -270,11 +265,6 @@ def bench_soak(cell: Cell, trials: int = 1000, tree: Path | str = TREE, progress
     slope is a straight line fitted to readings 10 onwards, per 1000 trials. Run folders are
     removed once read, so the disk does not fill.
     """
-    import shutil
-    import tempfile
-
-    from skills.apps.insertion import run_insertion
-
     seeds = [0, *range(1, trials - 1), 0] if trials > 1 else [0]
     results, rss = [], []
     wall = time.perf_counter()

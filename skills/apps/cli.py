@@ -39,7 +39,7 @@ def refuse_installed(path: Path, option: str) -> None:
 def note_first_compile(real_arm: bool = False) -> None:
     """Say so when this run will first compile the 1 kHz loop (once per install): the
     simulated arm's, or (``real_arm``) the Franka backend's."""
-    from skills.control import servo
+    from skills.control import servo  # numba: loaded once a run starts, not for --help
 
     if real_arm:
         compiled = servo.is_cached(servo.command)

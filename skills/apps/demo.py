@@ -12,6 +12,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import cv2
+import mujoco
 import numpy as np
 
 from skills.apps.runner import TREE_PERIOD
@@ -130,9 +132,6 @@ def run_robot_demo(cell: Cell, robot, log=print) -> DemoResult:
 
 def save_picture(robot, path: Path) -> Path:
     """Render the cell from outside to a PNG (for docs and run folders)."""
-    import cv2
-    import mujoco
-
     renderer = mujoco.Renderer(robot.model, 720, 960)
     cam = mujoco.MjvCamera()
     board = robot.cell.board.pose.matrix()

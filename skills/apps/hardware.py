@@ -15,9 +15,12 @@ from pathlib import Path
 import numpy as np
 import py_trees
 
+from skills.apps.insertion import choose_policy
+from skills.apps.plots import plot_tree, plot_wrench
 from skills.apps.runner import JsonLog, run_tree
 from skills.cell import Cell
 from skills.files import write_json_atomic
+from skills.robot.franka import FrankaRobot
 from skills.teach_data import load_teach
 from skills.trees import load_tree, motion_phases
 from skills.versions import versions
@@ -45,10 +48,11 @@ def open_camera(cell: Cell, camera: str):
     """Return the named camera: ``realsense`` (on the wrist), ``scene`` (the simulated cell
     rendered from the arm's pose, for franky-sim) or ``none`` (None)."""
     if camera == "realsense":
-        from skills.robot.realsense import RealSenseCamera
+        from skills.robot.realsense import RealSenseCamera  # needs the realsense extra
 
         return RealSenseCamera(cell)
     if camera == "scene":
+        # renders the MuJoCo cell: a run on a real arm with a real camera never imports MuJoCo
         from skills.robot.scene_camera import SceneCamera
 
         return SceneCamera(cell)
@@ -58,8 +62,6 @@ def open_camera(cell: Cell, camera: str):
 @contextlib.contextmanager
 def franka_with_camera(cell: Cell, host: str, camera: str):
     """Open the camera, then the Franka with it; close both on leaving, or if either fails."""
-    from skills.robot.franka import FrankaRobot
-
     eye = open_camera(cell, camera)
     try:
         robot = FrankaRobot(cell, host, camera=eye)
@@ -94,8 +96,6 @@ def run_on_franka(
     Raises:
         SkillsError: bad tree, missing teach data or policy, no robot or camera at the address.
     """
-    from skills.apps.insertion import choose_policy
-
     teach = load_teach(cell, teach_dir)
     table = None if motion_only else choose_policy(cell, policy)
     py_trees.blackboard.Blackboard.clear()
@@ -132,7 +132,6 @@ def run_on_franka(
         str(run_dir),
     )
     write_json_atomic(run_dir / "summary.json", {**asdict(outcome), "versions": versions()})
-    from skills.apps.plots import plot_tree, plot_wrench
 
     plot_wrench(run_dir / "log.jsonl", run_dir / "wrench.png", cell)
     plot_tree(root, run_dir / "tree.png")

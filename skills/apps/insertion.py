@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import py_trees
 
+from skills.apps.plots import plot_tree, plot_wrench
 from skills.apps.runner import JsonLog, attempt_counts, run_tree
 from skills.apps.trial import start_trial
 from skills.cell import Cell
@@ -134,7 +135,6 @@ def run_insertion(
         str(run_dir),
     )
     write_json_atomic(run_dir / "summary.json", {**asdict(outcome), "versions": versions()})
-    from skills.apps.plots import plot_tree, plot_wrench
 
     plot_wrench(run_dir / "log.jsonl", run_dir / "wrench.png", cell)
     plot_tree(root, run_dir / "tree.png")

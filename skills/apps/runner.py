@@ -1,4 +1,4 @@
-"""Running a skill tree on a robot: the clock of DESIGN.md, a log, and the result.
+"""Running a skill tree on a robot: the clock (docs/architecture.md), a log, and the result.
 
 The tree is ticked every ``period`` of robot time; between ticks the robot advances by that
 period (the MuJoCo backend simulates it, the Franka backend waits for it). Every tick appends

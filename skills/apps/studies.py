@@ -17,9 +17,13 @@ import time
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
+import matplotlib
 import numpy as np
 import py_trees
 from py_trees.common import Status
+
+matplotlib.use("Agg")  # charts are written to files: no display needed
+import matplotlib.pyplot as plt  # noqa: E402
 
 from skills import resources
 from skills.apps.insertion import choose_policy
@@ -299,11 +303,6 @@ def write_json(path: Path, study: str, cell: Cell, seed: int, trials: int, rows,
 
 def bar_chart(study: str, rows: list[dict], path: Path, title: str) -> Path:
     """Bar chart of the success rate per row, the paper's beside it."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     labels = [r["name"] + (f"\n({r['board']})" if "board" in r else "") for r in rows]
     ours = [r["success"] / r["trials"] for r in rows]
     if study == "ablation":

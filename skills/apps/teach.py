@@ -8,6 +8,7 @@ import cv2
 import numpy as np
 import py_trees
 
+from skills.apps.hardware import franka_with_camera
 from skills.apps.runner import run_tree
 from skills.cell import Cell
 from skills.errors import SkillsError
@@ -46,8 +47,6 @@ def teach_on_franka(
     Raises:
         SkillsError: no robot or camera, or a view could not be captured.
     """
-    from skills.apps.hardware import franka_with_camera
-
     if camera == "none":
         raise SkillsError("teaching needs a camera: --camera realsense (or scene on franky-sim)")
     with franka_with_camera(cell, host, camera) as robot:

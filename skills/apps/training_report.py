@@ -4,7 +4,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import matplotlib
 import numpy as np
+
+matplotlib.use("Agg")  # charts are written to files: no display needed
+import matplotlib.pyplot as plt  # noqa: E402
 
 from skills.apps.cli import refuse_installed
 from skills.apps.training import Episode, train
@@ -21,11 +25,6 @@ def policy_path(cell: Cell) -> Path:
 
 def plot_learning_curve(history: list[Episode], out: Path, title: str) -> Path:
     """Plot each episode's return and the running success rate."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     returns = np.array([e.episode_return for e in history])
     success = np.array([e.success for e in history], float)
     window = max(1, min(50, len(history) // 5))

@@ -11,8 +11,9 @@ import py_trees
 from py_trees.common import Status
 from py_trees.ports import BehaviourWithPorts, NoDataAvailable, PortInformation
 
-from skills.errors import SkillsError
+from skills.errors import RobotError, SkillsError
 from skills.robot.interface import MotionStatus
+from skills.vision.frames import frame_problem
 
 Number = float | int  # ports a YAML or XML author may fill with 25 or 25.0
 CAMERA_RETRIES = 3  # unusable frames in a row a vision node waits through before it fails
@@ -95,9 +96,6 @@ class SkillNode(BehaviourWithPorts):
 
     def capture_frame(self):
         """Return (frame, '') or (None, what is wrong): no frame, or one that shows nothing."""
-        from skills.errors import RobotError
-        from skills.vision.frames import frame_problem
-
         try:
             frame = self.robot.capture()
         except RobotError as exc:

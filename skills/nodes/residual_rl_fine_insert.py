@@ -6,6 +6,13 @@ moves by u_t = (1 - alpha) u_H + alpha u_RL, u_H = -k_p s_v; if the state is the
 over its threshold) the investigative press makes it readable. The part is seated when a press
 stopped on force, or a step ended pushed back along the insertion axis, with the tool point at
 the seated pose.
+
+The node's phases (:class:`Phase`); CHECK takes no tick of its own::
+
+    TARE --> SENSE --> MOVE --(a moment over its threshold)--------> CHECK --> SUCCESS (seated)
+               ^         |                                           |  |
+               |         +--(unclear)--> PRESS --(stopped)---------->+  +--> FAILURE (out of steps)
+               +------------------------(not seated yet)-------------+
 """
 
 from __future__ import annotations
@@ -41,6 +48,16 @@ TARE_MAX_FORCE = 15.0  # [N] a free-space bias beyond this is a fault, not model
 STUCK_BLOCKS = 3
 STUCK_SPREAD = 0.0002  # [m] the blocked depths lie within this of each other
 STUCK_MIN_DEPTH = 0.0005  # [m] past the opening: in the slot, not on its edge
+
+
+class Phase(enum.Enum):
+    """Where the fine insert is (its values are how feedback messages name them)."""
+
+    TARE = "tare"  # averaging the free-space wrench into its bias
+    SENSE = "sense"  # the detailed image and the Q-table give the next step
+    MOVE = "moving"  # the step's move runs
+    PRESS = "pressing"  # the investigative press runs (the state was unclear)
+    CHECK = "check"  # seated, out of steps, or on to the next step (within the tick)
 
 
 class Unclear(enum.Enum):
@@ -91,7 +108,7 @@ class ResidualRLFineInsert(SkillNode):
         """Start at step 0 with the seated pose estimated from the board correction."""
         self._T_seated = estimated_seat(self)
         self._taught = masked_keyframe(self.teach.detailed_frame, self.teach.tool_mask)
-        self._phase = "tare"
+        self._phase = Phase.TARE
         self._tare: list[np.ndarray] = []
         self._bias = np.zeros(6)
         self._steps = self._presses = self._vision_misses = 0
@@ -156,15 +173,15 @@ class ResidualRLFineInsert(SkillNode):
             return self.fail(
                 f"fine insert took longer than {self.param('timeout')} s" + self._stuck_note()
             )
-        if self._phase == "tare":
+        if self._phase is Phase.TARE:
             return self._tare_step()
-        if self._phase in ("moving", "pressing"):
+        if self._phase in (Phase.MOVE, Phase.PRESS):
             done, error = self.motion_done()
             if error:
-                return self.fail(f"fine insert {self._phase} failed: {error}")
+                return self.fail(f"fine insert {self._phase.value} failed: {error}")
             if not done:
-                return running(self, f"step {self._steps}: {self._phase}")
-            if self._phase == "moving":
+                return running(self, f"step {self._steps}: {self._phase.value}")
+            if self._phase is Phase.MOVE:
                 return self._after_move()
             return self._after_press()
         return self._sense_and_move()
@@ -188,7 +205,7 @@ class ResidualRLFineInsert(SkillNode):
                 f"the slot), over {TARE_MAX_FORCE:.0f} N: contact cannot be judged; check the "
                 "load in the hand (part.mass) and the robot's torque sensors"
             )
-        self._phase = "sense"
+        self._phase = Phase.SENSE
         return self._sense_and_move()
 
     def _sense_and_move(self) -> Status:
@@ -209,7 +226,7 @@ class ResidualRLFineInsert(SkillNode):
         if norm > MAX_STEP:
             u[:3] *= MAX_STEP / norm
         self.robot.move_to(self._next_setpoint(u), STEP_SPEED, contact_speed=CONTACT_SPEED)
-        self._phase = "moving"
+        self._phase = Phase.MOVE
         self._steps += 1
         return running(
             self,
@@ -288,7 +305,7 @@ class ResidualRLFineInsert(SkillNode):
             return self._check()
         p = self.cell.press
         self.robot.press(p.force, p.max_travel, p.duration)
-        self._phase = "pressing"
+        self._phase = Phase.PRESS
         return running(self, f"step {self._steps}: investigative press")
 
     def _after_press(self) -> Status:
@@ -299,6 +316,7 @@ class ResidualRLFineInsert(SkillNode):
         return self._check()
 
     def _check(self) -> Status:
+        self._phase = Phase.CHECK
         depth = self._depth()
         pose = self.robot.state().pose_ee_in_base
         seated = self._blocked and seated_pose(self.cell, self._T_seated, pose)
@@ -322,5 +340,5 @@ class ResidualRLFineInsert(SkillNode):
                 + ")"
                 + self._stuck_note()
             )
-        self._phase = "sense"
+        self._phase = Phase.SENSE
         return running(self, f"step {self._steps}: depth {depth * 1000:.1f} mm")

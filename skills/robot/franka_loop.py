@@ -20,7 +20,9 @@ from __future__ import annotations
 
 import contextlib
 import gc
+import os
 import signal
+import struct
 import time
 from typing import NamedTuple
 
@@ -194,9 +196,6 @@ def _realtime_priority() -> str:
     A CPU that idles between ticks wakes up slowly and with cold caches: on the machine these
     figures were measured on, every tick took twice as long without the idle limit.
     """
-    import os
-    import struct
-
     got = []
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(REALTIME_PRIORITY))

@@ -43,6 +43,8 @@ def main(argv=None, prog: str | None = None) -> int:
     args = parser.parse_args(argv)
     if args.host and args.what != "franka":
         parser.error("only franka takes --host")
+    # imported once the arguments are good: --help and a bad argument answer at once,
+    # without loading MuJoCo and numba
     from skills.apps.bench import bench_franka, bench_robot, bench_vision
     from skills.apps.cli import load_cell_or_report, note_first_compile
 

@@ -25,6 +25,8 @@ def main(argv=None, prog: str | None = None) -> int:
     args = parser.parse_args(argv)
     if args.trials < 1 or args.workers < 1:
         parser.error("--trials and --workers must be positive")
+    # imported once the arguments are good: --help and a bad argument answer at once,
+    # without loading MuJoCo and numba
     from skills.apps import studies
     from skills.apps.cli import load_cell_or_report, note_first_compile
     from skills.errors import SkillsError

@@ -82,6 +82,8 @@ def _args(argv, prog=None):
 
 def main(argv=None, prog: str | None = None) -> int:
     args = _args(argv, prog)
+    # imported once the arguments are good: --help and a bad argument answer at once,
+    # without loading MuJoCo and numba
     from skills.apps.cli import load_cell_or_report, note_first_compile
 
     cell = load_cell_or_report(args.cell)

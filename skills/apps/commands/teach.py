@@ -39,6 +39,8 @@ def main(argv=None, prog: str | None = None) -> int:
     args = parser.parse_args(argv)
     if (args.robot == "franka") != bool(args.host):
         parser.error("--robot franka needs --host ADDRESS, and only it takes --host")
+    # imported once the arguments are good: --help and a bad argument answer at once,
+    # without loading MuJoCo and numba
     from skills.apps.cli import load_cell_or_report, note_first_compile, refuse_installed
     from skills.errors import RobotError, SkillsError
     from skills.teach_data import teach_folder

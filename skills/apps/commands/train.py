@@ -38,6 +38,8 @@ def main(argv=None, prog: str | None = None) -> int:
         parser.error("--episodes, --max-steps and --workers must be positive")
     if args.out is not None and args.out.is_dir():
         parser.error(f"--out {args.out} is a folder; give the policy file's name (.json)")
+    # imported once the arguments are good: --help and a bad argument answer at once,
+    # without loading MuJoCo and numba
     from skills.apps.cli import load_cell_or_report, note_first_compile
     from skills.apps.training_report import train_and_save
     from skills.errors import SkillsError
