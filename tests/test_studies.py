@@ -89,12 +89,12 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.mark.sim
 def test_parts_that_slip_into_the_opening_stay_under_the_force_limit(ram_cell):
     """Trials that pass the limit without the brakes (docs/results.md), on the shipped table
-    and edge: in 75, 147 and 182 the part, pushed by a step's set-point 1.3-1.5 mm ahead,
-    slips off a wall top down the chamfer at 10-12 mm/s (66-70 N without the contact brake);
-    in the spiral its part, held by friction, slides along the slot into its end (70 N
-    without the spiral's brake)."""
+    and edge: without the contact brake, 34 of the ablation's 200 full-method trials pass
+    60 N, these three most among those seated (139, 26, 133: 67.5-68.4 N), the part pushed by
+    a step's set-point ahead of it slipping off a wall top; in the spiral its part, held by
+    friction, slides along the slot into its end (70 N without the spiral's brake)."""
     ablation = studies._Worker(str(ROOT / "cells" / "ram.yaml"), None, "ablation", 0)
-    for trial in (75, 147, 182):
+    for trial in (139, 26, 133):
         assert ablation.run(("full", "-", trial)).max_force_n < ram_cell.safety.max_force
     comparison = studies._Worker(str(ROOT / "cells" / "ram.yaml"), None, "comparison", 0)
     spiral = comparison.run(("teach_spiral", "fixed", 19))

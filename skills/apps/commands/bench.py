@@ -47,6 +47,7 @@ def main(argv=None, prog: str | None = None) -> int:
     # without loading MuJoCo and numba
     from skills.apps.bench import bench_franka, bench_robot, bench_vision
     from skills.apps.cli import load_cell_or_report, note_first_compile
+    from skills.versions import versions, versions_line
 
     cell = load_cell_or_report(args.cell)
     if cell is None:
@@ -85,6 +86,7 @@ def main(argv=None, prog: str | None = None) -> int:
         figures = bench_robot(cell, seconds=args.seconds or 5.0)
     for key, value in figures.items():
         print(f"{key:32s} {value}")
+    print(f"{'made with':32s} {versions_line()}")
     if args.json:
-        print(json.dumps(figures))
+        print(json.dumps({**figures, "versions": versions()}))
     return 0
