@@ -13,6 +13,10 @@ class ConfigError(SkillsError):
     """
 
 
+class BusyError(SkillsError):
+    """An output is being written by another process (the message names it)."""
+
+
 class RobotError(SkillsError):
     """The robot cannot do what was asked (limits, lost connection, controller fault)."""
 

@@ -2,12 +2,20 @@
 
 from __future__ import annotations
 
+import contextlib
+import datetime
+import fcntl
+import hashlib
 import io
+import itertools
 import json
 import os
 import shutil
+import sys
 import tempfile
 from pathlib import Path
+
+from skills.errors import BusyError
 
 
 def _umask() -> int:
@@ -62,3 +70,72 @@ def replace_folder(tmp: Path, target: Path) -> None:
     os.replace(tmp, target)
     if old is not None:
         shutil.rmtree(old)
+
+
+def new_folder(root: Path, stem: str) -> Path:
+    """Create and return a folder of ``root`` named ``stem`` that no one else has: the name
+    is claimed by an atomic ``mkdir``, and a name taken (two runs started in the same second)
+    gets a suffix, ``stem-2``, ``stem-3``, ..."""
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    for n in itertools.count(1):
+        folder = root / (stem if n == 1 else f"{stem}-{n}")
+        try:
+            folder.mkdir()
+        except FileExistsError:
+            continue
+        return folder
+    raise AssertionError("unreachable")  # itertools.count never ends
+
+
+def _lock_path(path: Path) -> Path:
+    return path.with_name(f".{path.name}.lock")
+
+
+@contextlib.contextmanager
+def writing(path: Path, what: str):
+    """Hold the right to write ``path`` (a file or a folder) while the block runs.
+
+    The lock is an ``flock`` on ``.<name>.lock`` beside it, which the system releases when the
+    holder ends, however it ends (a killed writer leaves no stale lock). The file names the
+    holder for the writer that finds it taken.
+
+    Args:
+        path: the output.
+        what: what it is, for the message ("policy", "teach data", "study").
+
+    Raises:
+        BusyError: another process is writing it (the message names the process).
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(_lock_path(path), "a+") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            f.seek(0)
+            holder = f.read().strip() or "another process"
+            raise BusyError(
+                f"{path}: the {what} is being written by {holder}; wait for it to finish, or "
+                "write elsewhere"
+            ) from None
+        f.seek(0)
+        f.truncate()
+        started = datetime.datetime.now().isoformat(timespec="seconds")
+        f.write(f"process {os.getpid()} ({' '.join(sys.argv) or 'python'}), since {started}")
+        f.flush()
+        try:
+            yield path
+        finally:
+            f.truncate(0)
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
+def file_digest(paths) -> str:
+    """Return the SHA-256 of the files' contents, in the order given (names not included)."""
+    digest = hashlib.sha256()
+    for path in paths:
+        with open(path, "rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                digest.update(block)
+    return digest.hexdigest()

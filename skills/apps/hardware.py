@@ -19,7 +19,7 @@ from skills.apps.insertion import choose_policy
 from skills.apps.plots import plot_tree, plot_wrench
 from skills.apps.runner import JsonLog, run_tree
 from skills.cell import Cell
-from skills.files import write_json_atomic
+from skills.files import new_folder, write_json_atomic
 from skills.robot.franka import FrankaRobot
 from skills.teach_data import load_teach
 from skills.trees import load_tree, motion_phases
@@ -103,7 +103,7 @@ def run_on_franka(
     if motion_only:
         root = motion_phases(root)
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-    run_dir = Path(runs_root) / f"{cell.name}-franka-{stamp}"
+    run_dir = new_folder(Path(runs_root), f"{cell.name}-franka-{stamp}")
     header = {"cell": str(cell.path), "tree": str(tree_path), "robot": f"franka {host}"}
     log = JsonLog(run_dir / "log.jsonl", header)
     try:

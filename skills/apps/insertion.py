@@ -20,7 +20,7 @@ from skills.apps.plots import plot_tree, plot_wrench
 from skills.apps.runner import JsonLog, attempt_counts, run_tree
 from skills.apps.trial import start_trial
 from skills.cell import Cell
-from skills.files import write_json_atomic
+from skills.files import new_folder, write_json_atomic
 from skills.rl.qtable import QTable, hand_made_table, load_policy
 from skills.robot.mujoco import taught_robot
 from skills.teach_data import load_teach
@@ -98,7 +98,7 @@ def run_insertion(
         root = motion_phases(root)
     rng = np.random.default_rng(seed)
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-    run_dir = Path(runs_root) / f"{cell.name}-seed{seed}-{stamp}"
+    run_dir = new_folder(Path(runs_root), f"{cell.name}-seed{seed}-{stamp}")
     header = {"cell": str(cell.path), "tree": str(tree_path), "seed": seed, "policy": table.made_by}
     log = JsonLog(run_dir / "log.jsonl", header)
     with taught_robot(cell, teach.robot_seed, rng, faults=True) as robot:

@@ -54,7 +54,8 @@ class JsonLog:
     def __init__(self, path: Path, header: dict | None = None):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._f = open(self.path, "w", buffering=1)  # noqa: SIM115 (open for the whole run)
+        # "x": a log is never opened twice, so no run can truncate another's
+        self._f = open(self.path, "x", buffering=1)  # noqa: SIM115 (open for the whole run)
         self.write({"header": {**(header or {}), "versions": versions()}})
 
     def write(self, record: dict) -> None:

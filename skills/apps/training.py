@@ -25,13 +25,16 @@ from skills.apps.pool import WorkerPool
 from skills.apps.runner import TREE_PERIOD, tick_until_done
 from skills.apps.trial import start_trial
 from skills.cell import Cell, load_cell
-from skills.files import write_json_atomic
+from skills.errors import ConfigError
+from skills.files import file_digest, write_json_atomic
 from skills.nodes import ResidualRLFineInsert
 from skills.rl.qtable import Learner, QTable, new_table
 from skills.robot.mujoco import MujocoRobot, taught_robot
-from skills.teach_data import TeachData, load_teach
+from skills.teach_data import TeachData, load_teach, teach_folder
+from skills.versions import versions
 
 CHECKPOINT_EVERY = 10  # episodes
+CHECKPOINT_FORMAT = "skills.training-checkpoint/2"
 EPISODE_CAP = 120.0  # [s] of robot time, a safety cap per episode
 
 
@@ -86,14 +89,69 @@ def run_episode(
     )
 
 
-def _checkpoint_doc(table: QTable, seed: int, done: int, history: list[Episode]) -> dict:
+def _checkpoint_doc(key: dict, table: QTable, done: int, history: list[Episode]) -> dict:
     return {
-        "seed": seed,
+        "format": CHECKPOINT_FORMAT,
+        "key": key,
         "episodes_done": done,
-        "cell": table.cell,
         "q": table.q.tolist(),
         "history": [asdict(e) for e in history],
     }
+
+
+def checkpoint_key(
+    cell: Cell, teach_dir: Path, max_steps: int, seed: int, workers: int, reward_kind: str
+) -> dict:
+    """What makes a training run's table, episode by episode: the cell and teach data (their
+    files' contents), the steps per episode, the seed, the workers, the reward, the package.
+
+    The episode total is not in it: episode ``n`` draws from (seed, n) whatever the total, so
+    a run resumed to more episodes makes the table an uninterrupted run of that total makes.
+    """
+    teach_files = sorted(p for p in Path(teach_dir).glob("*") if p.suffix in (".json", ".npz"))
+    return {
+        "cell": cell.name,
+        "cell_sha256": file_digest([cell.path]),
+        "teach_sha256": file_digest(teach_files),
+        "max_steps": max_steps,
+        "seed": seed,
+        "workers": workers,
+        "reward": reward_kind,
+        "skills": versions()["skills"],
+    }
+
+
+def resume(checkpoint: Path, key: dict, episodes: int) -> dict | None:
+    """Return the checkpoint to resume from, or None if there is none.
+
+    Raises:
+        ConfigError: it is unreadable, or of another run (the message says what differs), or
+            has more episodes done than asked for; ``--fresh`` starts over.
+    """
+    if not checkpoint.exists():
+        return None
+    fresh = "pass --fresh to start over (the checkpoint is then removed)"
+    try:
+        doc = json.loads(checkpoint.read_text())
+        made, done = doc["key"], int(doc["episodes_done"])
+        q, history = np.array(doc["q"], float), doc["history"]
+        if doc.get("format") != CHECKPOINT_FORMAT or len(history) != done:
+            raise ValueError("not a checkpoint of this version")
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ConfigError(f"{checkpoint}: unreadable checkpoint ({exc}); {fresh}") from None
+    differ = [f"{k} {made.get(k)!r}, now {v!r}" for k, v in key.items() if made.get(k) != v]
+    if differ:
+        raise ConfigError(
+            f"{checkpoint}: a checkpoint of another run ({'; '.join(differ)}); {fresh}"
+        )
+    if done > episodes:
+        raise ConfigError(
+            f"{checkpoint}: {done} episodes done already, more than the {episodes} asked for; "
+            f"ask for {done} or more, or {fresh}"
+        )
+    if not np.all(np.isfinite(q)):
+        raise ConfigError(f"{checkpoint}: its table holds NaN or infinity; {fresh}")
+    return {"q": q, "history": history}
 
 
 def _progress(done: int, total: int, history: list[Episode], wall: float) -> None:
@@ -167,20 +225,18 @@ def train(
         f"--workers {workers} --reward {reward_kind}",
     )
     history: list[Episode] = []
-    if checkpoint.exists():
-        doc = json.loads(checkpoint.read_text())
-        same = (doc.get("seed"), doc.get("cell"), doc.get("workers", 1), doc.get("reward", "paper"))
-        if same == (seed, cell.name, workers, reward_kind):
-            table.q = np.array(doc["q"], float)
-            history = [Episode(**e) for e in doc["history"]]
+    key = checkpoint_key(
+        cell, teach_dir or teach_folder(cell), max_steps, seed, workers, reward_kind
+    )
+    found = resume(checkpoint, key, episodes)
+    if found is not None:
+        table.q = found["q"]
+        history = [Episode(**e) for e in found["history"]]
     wall = time.perf_counter()
 
     def after(done: int) -> None:
         if done % CHECKPOINT_EVERY == 0 or done == episodes:
-            doc = _checkpoint_doc(table, seed, done, history)
-            doc["workers"] = workers
-            doc["reward"] = reward_kind
-            write_json_atomic(checkpoint, doc)
+            write_json_atomic(checkpoint, _checkpoint_doc(key, table, done, history))
         progress(done, episodes, history, time.perf_counter() - wall)
 
     if workers <= 1:

@@ -13,7 +13,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from skills.apps.cli import refuse_installed
 from skills.apps.training import Episode, train
 from skills.cell import Cell
-from skills.files import save_figure_atomic
+from skills.files import save_figure_atomic, writing
 from skills.rl.qtable import save_policy
 from skills.teach_data import load_teach
 
@@ -61,11 +61,18 @@ def train_and_save(
 
     Raises:
         ConfigError: the policy would go into the installed package's own cells.
+        BusyError: another process is training into the same policy file.
     """
     teach = load_teach(cell)
     out = Path(out) if out is not None else policy_path(cell)
     refuse_installed(out, "--out FILE.json")
-    out.parent.mkdir(parents=True, exist_ok=True)
+    with writing(out, "policy"):
+        return _train_and_save(
+            cell, teach, episodes, max_steps, seed, out, fresh, workers, reward_kind
+        )
+
+
+def _train_and_save(cell, teach, episodes, max_steps, seed, out, fresh, workers, reward_kind):
     checkpoint = out.with_suffix(".checkpoint.json")
     if fresh and checkpoint.exists():
         checkpoint.unlink()

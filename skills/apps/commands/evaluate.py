@@ -27,9 +27,9 @@ def main(argv=None, prog: str | None = None) -> int:
         parser.error("--trials and --workers must be positive")
     # imported once the arguments are good: --help and a bad argument answer at once,
     # without loading MuJoCo and numba
-    from skills.apps import studies
     from skills.apps.cli import load_cell_or_report, note_first_compile
-    from skills.errors import SkillsError
+    from skills.errors import BusyError, SkillsError
+    from skills.files import writing
     from skills.teach_data import load_teach
 
     cell = load_cell_or_report(args.cell)
@@ -41,13 +41,23 @@ def main(argv=None, prog: str | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     note_first_compile()
+    stem = args.out / f"{args.study}-{cell.name}-seed{args.seed}"
+    try:
+        with writing(stem, "study"):
+            return _study(args, cell, stem)
+    except BusyError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _study(args, cell, stem) -> int:
+    from skills.apps import studies
+
     trials, wall = studies.run_study(
         args.study, cell, args.trials, args.seed, args.workers, args.policy
     )
     limit = cell.safety.max_force
     rows = studies.summarise(trials, limit)
-    stem = args.out / f"{args.study}-{cell.name}-seed{args.seed}"
-    stem.parent.mkdir(parents=True, exist_ok=True)
     table = studies.markdown(args.study, rows)
     studies.write_atomic(stem.with_suffix(".md"), table)
     studies.write_csv(trials, stem.with_suffix(".csv"))

@@ -42,7 +42,7 @@ def main(argv=None, prog: str | None = None) -> int:
     # imported once the arguments are good: --help and a bad argument answer at once,
     # without loading MuJoCo and numba
     from skills.apps.cli import load_cell_or_report, note_first_compile, refuse_installed
-    from skills.errors import RobotError, SkillsError
+    from skills.errors import BusyError, RobotError, SkillsError
     from skills.teach_data import teach_folder
 
     cell = load_cell_or_report(args.cell)
@@ -60,12 +60,14 @@ def main(argv=None, prog: str | None = None) -> int:
     note_first_compile(real_arm=args.robot == "franka")
     try:
         from skills.apps.teach import teach_in_simulation, teach_on_franka
+        from skills.files import writing
 
-        if args.robot == "franka":
-            saved, summary = teach_on_franka(cell, args.host, args.camera, folder, args.force)
-        else:
-            saved, summary = teach_in_simulation(cell, args.seed, folder, args.force)
-    except RobotError as exc:  # no robot or camera to teach with: as for a missing file
+        with writing(folder, "teach data"):
+            if args.robot == "franka":
+                saved, summary = teach_on_franka(cell, args.host, args.camera, folder, args.force)
+            else:
+                saved, summary = teach_in_simulation(cell, args.seed, folder, args.force)
+    except (RobotError, BusyError) as exc:  # nothing taught: as for a missing file
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except SkillsError as exc:
