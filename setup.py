@@ -19,6 +19,11 @@ class BuildWithShipped(build_py):
         if getattr(self, "editable_mode", False):
             return
         for folder in SHIPPED:
+            if not any(Path(folder).rglob("*.yaml")):
+                raise SystemExit(
+                    f"{Path(folder).resolve()}: no shipped {folder} to build the package with "
+                    "(a source distribution made without MANIFEST.in?)"
+                )
             for source in sorted(Path(folder).rglob("*")):
                 if (
                     source.is_file()

@@ -35,12 +35,13 @@ def shipped(kind: str) -> Path:
 
 
 def names(kind: str) -> list[str]:
-    """Return the shipped names of ``kind`` (``ram``, ``insert``, ``baselines/teach_direct``)."""
+    """Return the shipped names of ``kind`` (``ram``, ``insert``, ``baselines/teach_direct``),
+    each once (``insert`` is a YAML and an XML file: the name alone gives the YAML)."""
     root = shipped(kind)
     files = (p for p in root.rglob("*") if p.suffix in KINDS[kind])
     if kind == "cells":  # a cell is a top-level YAML file; teach/ and policy/ are its data
         files = (p for p in root.glob("*.yaml"))
-    return sorted(str(p.relative_to(root).with_suffix("")) for p in files)
+    return sorted({p.relative_to(root).with_suffix("").as_posix() for p in files})
 
 
 def find(kind: str, name_or_path: str | Path) -> Path:
@@ -52,14 +53,9 @@ def find(kind: str, name_or_path: str | Path) -> Path:
     path = Path(name_or_path)
     if path.is_file():
         return path
-    root = shipped(kind)
-    name = path.as_posix()
-    if name.startswith(f"{kind}/"):  # the clone's own path, as the README writes it
-        name = name[len(kind) + 1 :]
-    for suffix in ("", *KINDS[kind]):
-        candidate = root / f"{name}{suffix}"
-        if candidate.is_file() and (suffix or candidate.suffix in KINDS[kind]):
-            return candidate
+    found = _shipped_file(kind, path.as_posix())
+    if found is not None:
+        return found
     what = "tree" if kind == "trees" else "cell"
     raise ConfigError(
         f"{name_or_path}: no such file, and no shipped {what} of that name; shipped: "
@@ -67,13 +63,37 @@ def find(kind: str, name_or_path: str | Path) -> Path:
     )
 
 
+def _shipped_file(kind: str, name: str) -> Path | None:
+    """The shipped file of that name (``insert``, ``insert.xml``, ``trees/insert.yaml``)."""
+    root = shipped(kind)
+    if name.startswith(f"{kind}/"):  # the clone's own path, as the README writes it
+        name = name[len(kind) + 1 :]
+    for suffix in ("", *KINDS[kind]):
+        candidate = root / f"{name}{suffix}"
+        if candidate.is_file() and (suffix or candidate.suffix in KINDS[kind]):
+            return candidate
+    return None
+
+
 def is_installed(path: Path) -> bool:
     """Return whether ``path`` lies in the installed package's own copy of the shipped data
     (where a tool must not write: an upgrade would replace it)."""
     packaged = resources.files("skills") / "_shipped"
-    return packaged.is_dir() and Path(str(packaged)) in Path(path).resolve().parents
+    if not packaged.is_dir():
+        return False
+    return Path(str(packaged)).resolve() in Path(path).resolve().parents
 
 
 def tree(name: str) -> Path:
-    """Return a shipped tree file by name (``insert``, ``baselines/teach_spiral``)."""
-    return find("trees", name)
+    """Return a shipped tree file by name (``insert``, ``baselines/teach_spiral``), never a
+    file of that name in the current folder.
+
+    Raises:
+        ConfigError: no shipped tree has that name.
+    """
+    found = _shipped_file("trees", name)
+    if found is None:
+        raise ConfigError(
+            f"{name}: no shipped tree of that name; shipped: {', '.join(names('trees'))}"
+        )
+    return found

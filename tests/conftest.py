@@ -58,6 +58,9 @@ def ram_robot(ram_cell, ram_model, rng):
         yield robot
 
 
+SIM_FIXTURES = {"ram_model", "ram_robot"}  # built once per session: the guard cannot see it
+
+
 def pytest_addoption(parser):
     parser.addoption(
         "--hardware", action="store_true", help="also run the tests that need a physical robot"
@@ -84,12 +87,12 @@ def _mujoco_only_in_sim_tests(request, monkeypatch):
     fast suite): building one in an unmarked test fails it, naming the mark to add."""
     if request.node.get_closest_marker("sim") is not None:
         return
-    import skills.robot.mujoco
-    import skills.sim.scene
+    built = SIM_FIXTURES & set(request.fixturenames)
+    assert not built, f"{request.node.nodeid} uses {sorted(built)}: mark it sim"
+    import mujoco
 
     def refuse(*args, **kwargs):
-        raise AssertionError(f"{request.node.nodeid} builds the MuJoCo cell: mark it sim")
+        raise AssertionError(f"{request.node.nodeid} builds a MuJoCo model: mark it sim")
 
-    monkeypatch.setattr(skills.sim.scene, "build_model", refuse)
-    monkeypatch.setattr(skills.robot.mujoco, "build_model", refuse)
-    monkeypatch.setattr(skills.robot.mujoco.MujocoRobot, "__init__", refuse)
+    for name in ("MjSpec", "MjModel", "MjData"):  # every model and its data starts here
+        monkeypatch.setattr(mujoco, name, refuse)

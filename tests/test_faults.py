@@ -96,7 +96,7 @@ def test_the_fine_insert_without_a_camera_names_it_when_it_gives_up(ram_cell):
     with MujocoRobot(cell, np.random.default_rng(0), board_pose=board, faults=True) as robot:
         robot.reset_to_pose(teach.T_detailed)
         setup = {"cell": cell, "rng": np.random.default_rng(0), "teach": teach}
-        from skills.apps.insertion import choose_policy
+        from skills.rl.qtable import choose_policy
 
         setup["policy"] = choose_policy(cell, None)
         status, _ = tick_until_done(node, robot, setup, cap=60.0)
@@ -148,6 +148,7 @@ def test_a_slow_drift_is_tared_away(ram_cell, tmp_path):
     assert result.success and result.seated_truth
 
 
+@pytest.mark.sim
 def test_the_wrong_part_and_a_jam_exist_only_in_a_faulty_model(ram_cell):
     cell = with_faults(ram_cell, ["wrong_part=true", "jammed_part=0.002"])
     assert "slot_debris" not in [g[0] for g in slot_geoms(cell)]

@@ -59,9 +59,12 @@ def held(tmp_path):
 
 def test_a_second_writer_is_refused_with_the_holder_named(held):
     path, proc = held
-    with pytest.raises(
-        BusyError, match=rf"ram.json: the policy is being written by process {proc.pid}"
-    ), writing(path, "policy"):
+    with (
+        pytest.raises(
+            BusyError, match=rf"ram.json: the policy is being written by process {proc.pid}"
+        ),
+        writing(path, "policy"),
+    ):
         pass
 
 

@@ -1,6 +1,7 @@
 """A non-editable install runs an insertion from another folder through the console script.
 
-The wheel is built from this clone and installed, without its dependencies, into a fresh
+The source distribution is built from this clone, the wheel from that (as an index would
+serve it), and installed, without its dependencies, into a fresh
 virtual environment that borrows this one's libraries (a ``.pth`` file, with this
 environment's own ``.pth`` hooks but not its editable install): the package, its shipped trees
 and cells and the ``skills`` command are the wheel's alone.
@@ -27,7 +28,10 @@ def installed(tmp_path_factory) -> Path:
     """The ``bin`` folder of a fresh environment with the wheel of this clone installed."""
     tmp = tmp_path_factory.mktemp("install")
     pip = [sys.executable, "-m", "pip", "--disable-pip-version-check", "-q"]
-    subprocess.run([*pip, "wheel", "--no-deps", "-w", str(tmp / "wheel"), str(ROOT)], check=True)
+    sdist = [sys.executable, "-m", "build", "--sdist", "--outdir", str(tmp / "sdist"), str(ROOT)]
+    subprocess.run(sdist, check=True, capture_output=True)
+    source = next((tmp / "sdist").glob("skills-*.tar.gz"))
+    subprocess.run([*pip, "wheel", "--no-deps", "-w", str(tmp / "wheel"), str(source)], check=True)
     venv.create(tmp / "env", with_pip=False)
     env_python = next((tmp / "env").glob("bin/python"))
     target = Path(

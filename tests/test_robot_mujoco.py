@@ -452,6 +452,7 @@ def test_a_part_landing_on_the_chamfers_very_top_slides_in_on_its_rounded_corner
     assert truth.seated(ram_cell)
 
 
+@pytest.mark.sim
 def test_the_cards_edge_has_rounded_corners_and_keeps_its_outline(ram_cell, ram_model):
     """Four capsules of EDGE_RADIUS round the inserted edge's corners, either side of the
     notch; the edge still ends where the flat strip between them does, the card keeps its

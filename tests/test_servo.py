@@ -11,10 +11,11 @@ from skills.control import servo
 
 
 def test_the_franka_control_process_imports_no_mujoco():
-    """The real arm's processes import the law, never the simulator (a fresh interpreter)."""
+    """The real arm's processes import the law, never the simulator (a fresh interpreter):
+    its control process, its backend, and the run on a Franka."""
     code = (
         "import sys\n"
-        "import skills.robot.franka_loop, skills.robot.franka\n"
+        "import skills.robot.franka_loop, skills.robot.franka, skills.apps.hardware\n"
         "print('mujoco' in sys.modules)\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

@@ -250,10 +250,7 @@ def _rss_mb() -> float:
     return pages * os.sysconf("SC_PAGE_SIZE") / 1e6
 
 
-TREE = "insert"  # the shipped tree (skills.resources)
-
-
-def bench_soak(cell: Cell, trials: int = 1000, tree: Path | str = TREE, progress=None):
+def bench_soak(cell: Cell, trials: int = 1000, tree: Path | None = None, progress=None):
     """Run ``trials`` insertions one after the other in this process, as tools/run.py runs one
     (a fresh simulated cell, the tree, a run folder with its log and plots), and return the
     figures of ``tools/bench.py soak``.
@@ -265,12 +262,13 @@ def bench_soak(cell: Cell, trials: int = 1000, tree: Path | str = TREE, progress
     slope is a straight line fitted to readings 10 onwards, per 1000 trials. Run folders are
     removed once read, so the disk does not fill.
     """
+    tree_path = Path(tree) if tree is not None else resources.tree("insert")
     seeds = [0, *range(1, trials - 1), 0] if trials > 1 else [0]
     results, rss = [], []
     wall = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="soak-") as runs:
         for i, seed in enumerate(seeds):
-            r = run_insertion(cell, resources.find("trees", tree), seed, Path(runs))
+            r = run_insertion(cell, tree_path, seed, Path(runs))
             shutil.rmtree(r.run_dir, ignore_errors=True)
             results.append(r)
             rss.append(_rss_mb())

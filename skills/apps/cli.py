@@ -42,12 +42,12 @@ def note_first_compile(real_arm: bool = False) -> None:
     from skills.control import servo  # numba: loaded once a run starts, not for --help
 
     if real_arm:
-        compiled = servo.is_cached(servo.command)
+        ready = servo.compiled.is_cached(servo.command)
     else:
         from skills.robot import mujoco_loop  # imports MuJoCo: only for the simulated arm
 
-        compiled = mujoco_loop.is_compiled()
-    if not compiled:
+        ready = mujoco_loop.is_compiled()
+    if not ready:
         which = "the Franka backend's" if real_arm else "the simulated arm's"
         print(
             f"compiling {which} 1 kHz loop (first run only, about 15 s)...",

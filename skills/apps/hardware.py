@@ -15,11 +15,11 @@ from pathlib import Path
 import numpy as np
 import py_trees
 
-from skills.apps.insertion import choose_policy
 from skills.apps.plots import plot_tree, plot_wrench
 from skills.apps.runner import JsonLog, run_tree
 from skills.cell import Cell
 from skills.files import new_folder, write_json_atomic
+from skills.rl.qtable import choose_policy
 from skills.robot.franka import FrankaRobot
 from skills.teach_data import load_teach
 from skills.trees import load_tree, motion_phases

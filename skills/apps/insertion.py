@@ -21,13 +21,11 @@ from skills.apps.runner import JsonLog, attempt_counts, run_tree
 from skills.apps.trial import start_trial
 from skills.cell import Cell
 from skills.files import new_folder, write_json_atomic
-from skills.rl.qtable import QTable, hand_made_table, load_policy
+from skills.rl.qtable import choose_policy
 from skills.robot.mujoco import taught_robot
 from skills.teach_data import load_teach
 from skills.trees import load_tree, motion_phases
 from skills.versions import versions
-
-HAND_MADE = "hand-made"
 
 
 @dataclass(frozen=True)
@@ -46,21 +44,6 @@ class InsertionResult:
     board_offset: tuple[float, float, float]  # dx [m], dy [m], yaw [deg]
     policy: str
     run_dir: str
-
-
-def policy_folder(cell: Cell) -> Path:
-    """Return where a cell's trained policy file lives."""
-    return cell.directory / "policy"
-
-
-def choose_policy(cell: Cell, path: str | None) -> QTable:
-    """Return the policy: ``hand-made``, a file, or (default) the cell's trained file if any."""
-    if path == HAND_MADE:
-        return hand_made_table(cell)
-    if path is not None:
-        return load_policy(Path(path), cell)
-    default = policy_folder(cell) / f"{cell.name}.json"
-    return load_policy(default, cell) if default.exists() else hand_made_table(cell)
 
 
 def run_insertion(

@@ -26,14 +26,13 @@ matplotlib.use("Agg")  # charts are written to files: no display needed
 import matplotlib.pyplot as plt  # noqa: E402
 
 from skills import resources
-from skills.apps.insertion import choose_policy
 from skills.apps.pool import WorkerPool
 from skills.apps.runner import TREE_PERIOD, attempt_counts, failure_message, tick_until_done
 from skills.apps.training import fine_insert_node
 from skills.apps.trial import start_trial
 from skills.cell import Cell, load_cell
 from skills.files import save_figure_atomic, write_atomic
-from skills.rl.qtable import new_table
+from skills.rl.qtable import choose_policy, new_table
 from skills.robot.mujoco import taught_robot
 from skills.teach_data import load_teach
 from skills.trees import load_tree

@@ -3,7 +3,7 @@
 A run (``tools/run.py``), a study trial and a training episode start alike: the board where
 the trial puts it, the arm where the trial starts, the robot's sensor noise and the part's
 pick, all from the trial's own generator in one order (:func:`start_trial`). So a seed draws
-the same whichever tool runs it, and a study's trial ``n`` is the run of its seed.
+the same whichever tool runs it.
 """
 
 from __future__ import annotations

@@ -18,13 +18,13 @@ law holds from then on; the caller turns the event into a MotionResult.
 from __future__ import annotations
 
 import enum
-import os
+import sys
 from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
-from skills.control import fr3
+from skills.control import compiled, fr3
 from skills.control.chain import Chain, Terms, chain_terms
 from skills.control.impedance import impedance_torque, limit_torque, rotation_error
 from skills.control.limits import breached
@@ -181,15 +181,6 @@ def new_state(terms: Terms, observer: ObserverState) -> State:
         np.zeros(7),
         np.zeros(7),
     )
-
-
-def is_cached(function) -> bool:
-    """Return whether numba's cache holds a compiled ``function`` (if not, its first call
-    compiles it, ~15 s)."""
-    try:
-        return os.path.exists(function._cache._cache_file._index_path)
-    except AttributeError:  # another numba layout: say nothing rather than guess
-        return True
 
 
 @njit(cache=True)
@@ -398,3 +389,15 @@ def command(params, state, t):
     tau = limit_torque(tau, state.tau, params.torque_rate, params.dt, params.tau_limits)
     state.tau[:] = tau
     return tau
+
+
+# the law and every file it calls into, compiled together (skills.control.compiled)
+LAW_MODULES = ("chain", "impedance", "limits", "trajectory", "wrench", "servo")
+
+
+def law_modules() -> list:
+    """The modules the law is compiled from."""
+    return [sys.modules[f"skills.control.{name}"] for name in LAW_MODULES]
+
+
+compiled.refresh("servo", law_modules())

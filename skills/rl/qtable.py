@@ -217,3 +217,21 @@ class Learner(Greedy):
 def as_policy(policy) -> Greedy:
     """Return ``policy`` as something with act/observe (a bare table acts greedily)."""
     return Greedy(policy) if isinstance(policy, QTable) else policy
+
+
+HAND_MADE = "hand-made"  # the policy argument that asks for the hand-made table
+
+
+def policy_folder(cell: Cell) -> Path:
+    """Return where a cell's trained policy file lives."""
+    return cell.directory / "policy"
+
+
+def choose_policy(cell: Cell, path: str | None) -> QTable:
+    """Return the policy: ``hand-made``, a file, or (default) the cell's trained file if any."""
+    if path == HAND_MADE:
+        return hand_made_table(cell)
+    if path is not None:
+        return load_policy(Path(path), cell)
+    default = policy_folder(cell) / f"{cell.name}.json"
+    return load_policy(default, cell) if default.exists() else hand_made_table(cell)

@@ -13,13 +13,14 @@ from __future__ import annotations
 
 import ctypes
 import os
+import sys
 from typing import NamedTuple
 
 import mujoco
 import numpy as np
 from numba import njit
 
-from skills.control import servo
+from skills.control import compiled, servo
 from skills.control.chain import Chain
 from skills.control.wrench import observer_update, wrench_from_torques
 
@@ -38,7 +39,7 @@ def mj_step_function():
 def is_compiled() -> bool:
     """Return whether numba's cache holds the simulated arm's loop (if not, the first tick
     compiles it, ~15 s)."""
-    return servo.is_cached(run)
+    return compiled.is_cached(run)
 
 
 class SimParams(NamedTuple):
@@ -117,3 +118,6 @@ def run(step, model_ptr, data_ptr, qpos, qvel, ctrl, sensordata, params, state, 
         if sensordata[a] > 0:
             f = np.sqrt(sensordata[a + 1] ** 2 + sensordata[a + 2] ** 2 + sensordata[a + 3] ** 2)
             state.peak_force[0] = max(state.peak_force[0], f)
+
+
+compiled.refresh("mujoco_loop", [*servo.law_modules(), sys.modules[__name__]])
