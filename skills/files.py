@@ -25,10 +25,18 @@ def _umask() -> int:
 
 
 def write_atomic(path: Path, data: bytes | str) -> Path:
-    """Write ``data`` to ``path`` through a temporary file in the same folder, then rename."""
+    """Write ``data`` to ``path`` through a temporary file in the same folder, then rename.
+
+    Raises:
+        OSError: the write failed (a full disk, say); it names ``path``, and the old file, if
+            any, is still there.
+    """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    except OSError as exc:
+        raise OSError(exc.errno, exc.strerror, str(path)) from exc
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data.encode() if isinstance(data, str) else data)
@@ -36,6 +44,9 @@ def write_atomic(path: Path, data: bytes | str) -> Path:
             os.fsync(f.fileno())
         os.chmod(tmp, 0o666 & ~_umask())  # as an ordinary file would be, not mkstemp's 0600
         os.replace(tmp, path)
+    except OSError as exc:
+        Path(tmp).unlink(missing_ok=True)
+        raise OSError(exc.errno, exc.strerror, str(path)) from exc
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
@@ -54,16 +65,46 @@ def write_json_atomic(path: Path, obj) -> Path:
     return write_atomic(path, json.dumps(obj, indent=2) + "\n")
 
 
+def _aside(target: Path) -> Path:
+    return target.with_name(f".{target.name}.old")
+
+
+def recover_folder(target: Path) -> bool:
+    """Put back the old folder a replacement left aside, if it was stopped between its two
+    renames (the target gone, the old one still aside); return whether it did."""
+    target, old = Path(target), _aside(Path(target))
+    if target.exists() or not old.is_dir():
+        return False
+    os.replace(old, target)
+    return True
+
+
+def remove_stale_temporaries(target: Path, keep: Path | None = None) -> list[Path]:
+    """Remove the temporary folders ``.<name>.*`` that replacements of ``target`` stopped
+    before their end left behind (not ``keep``, nor the folder aside); return them. Call it
+    holding the right to write ``target`` (:func:`writing`), so no replacement is under way."""
+    target = Path(target)
+    removed = []
+    for folder in sorted(target.parent.glob(f".{target.name}.*")):
+        if folder.is_dir() and folder != keep and folder != _aside(target):
+            shutil.rmtree(folder, ignore_errors=True)
+            removed.append(folder)
+    return removed
+
+
 def replace_folder(tmp: Path, target: Path) -> None:
     """Put the complete folder ``tmp`` in place of ``target`` (renames only; no half state).
 
-    The old folder, if any, is renamed aside first and removed only once the new one is in place.
+    The old folder, if any, is renamed aside first and removed only once the new one is in
+    place. Stopped between the two renames, the old folder is still aside, and
+    :func:`recover_folder` (which every reader and the next replacement call) puts it back.
     """
     tmp, target = Path(tmp), Path(target)
     os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes it 0700
+    recover_folder(target)
     old = None
     if target.exists():
-        old = target.with_name(f".{target.name}.old")
+        old = _aside(target)
         if old.exists():
             shutil.rmtree(old)
         os.replace(target, old)

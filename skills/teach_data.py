@@ -8,6 +8,7 @@ the features; written whole or not at all (:func:`skills.files.replace_folder`).
 
 from __future__ import annotations
 
+import contextlib
 import datetime
 import json
 import tempfile
@@ -18,8 +19,15 @@ import cv2
 import numpy as np
 
 from skills.cell import Cell
-from skills.errors import ConfigError
-from skills.files import replace_folder, write_atomic, write_json_atomic
+from skills.errors import BusyError, ConfigError
+from skills.files import (
+    recover_folder,
+    remove_stale_temporaries,
+    replace_folder,
+    write_atomic,
+    write_json_atomic,
+    writing,
+)
 from skills.transforms import inverse
 from skills.vision.frames import RGBDFrame
 
@@ -99,10 +107,12 @@ def save_teach(data: TeachData, folder: Path, picture_png: bytes | None, force: 
         ConfigError: the folder exists and ``force`` is false.
     """
     folder = Path(folder)
+    recover_folder(folder)  # a replacement stopped half-way: the old data is the data
     if folder.exists() and not force:
         raise ConfigError(f"{folder}: teach data exists; pass --force to replace it")
     folder.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=folder.parent))
+    remove_stale_temporaries(folder, keep=tmp)
     for name, frame in (("global", data.global_frame), ("detailed", data.detailed_frame)):
         with open(tmp / f"{name}.npz", "wb") as f:
             np.savez_compressed(f, rgb=frame.rgb, depth=frame.depth)
@@ -155,6 +165,9 @@ def load_teach(cell: Cell, folder: Path | None = None) -> TeachData:
     """
     folder = Path(folder) if folder is not None else teach_folder(cell)
     hint = TEACH_COMMAND.format(cell=cell.path)
+    if not folder.exists():  # a replacement stopped half-way leaves the old data aside
+        with contextlib.suppress(BusyError, OSError), writing(folder, "teach data"):
+            recover_folder(folder)
     meta_path = folder / "teach.json"
     if not meta_path.exists():
         raise ConfigError(f"{folder}: no teach data; make it with: {hint}")

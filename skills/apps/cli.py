@@ -11,6 +11,20 @@ from skills import resources
 from skills.cell import Cell, load_cell
 from skills.errors import ConfigError, SkillsError
 
+# What a tool's exit code means, one thing each (README, "Exit codes").
+SEATED = 0  # the robot judges the part seated (or the tool did what it was asked)
+NOT_SEATED = 1  # the run ended, and the robot does not judge the part seated
+BAD_INPUT = 2  # a bad argument or file: nothing moved, or nothing was written
+FAULT = 3  # a safety limit or a fault of the robot or the camera stopped a motion
+INTERRUPTED = 130  # Ctrl-C (what was written so far is complete)
+
+
+def outcome_code(success: bool, fault: str) -> int:
+    """The exit code of a run: seated, stopped by a fault, or not seated."""
+    if success:
+        return SEATED
+    return FAULT if fault else NOT_SEATED
+
 
 def load_cell_or_report(path: Path | str) -> Cell | None:
     """Return the cell at ``path`` (or the shipped cell of that name, :mod:`skills.resources`),
@@ -92,7 +106,7 @@ def guarded(main: Callable[[], int]) -> int:
         return main()
     except KeyboardInterrupt:
         print("\ninterrupted (what was written so far is complete)", file=sys.stderr)
-        return 130
+        return INTERRUPTED
     except BrokenPipeError:
         # The reader went away (e.g. `| head`): say nothing more.
         sys.stderr.close()

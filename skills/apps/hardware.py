@@ -22,7 +22,7 @@ from skills.files import new_folder, write_json_atomic
 from skills.rl.qtable import choose_policy
 from skills.robot.franka import FrankaRobot
 from skills.teach_data import load_teach
-from skills.trees import load_tree, motion_phases
+from skills.trees import NO_VERDICT, has_verdict, load_tree, motion_phases
 from skills.versions import versions
 
 
@@ -42,6 +42,7 @@ class HardwareResult:
     client_us_p99: float
     priority: str
     run_dir: str
+    fault: str = ""  # the first safety limit or fault that stopped a motion ("" if none)
 
 
 def open_camera(cell: Cell, camera: str):
@@ -115,12 +116,14 @@ def run_on_franka(
             timing = robot.timing()
             final = robot.state().pose_ee_in_base[:3, 3]
             priority = robot.priority
+            stops = robot.stops()
     finally:
         log.close()
+    judged = motion_only or has_verdict(root)
     outcome = HardwareResult(
-        result.status == "SUCCESS",
+        result.status == "SUCCESS" and judged,
         result.status,
-        result.message,
+        result.message if judged else f"{result.message}; {NO_VERDICT}",
         round(result.sim_s, 3),
         round(result.wall_s, 3),
         tuple(round(float(v), 5) for v in final),
@@ -130,6 +133,7 @@ def run_on_franka(
         round(timing["client_us_p99"], 1),
         priority,
         str(run_dir),
+        stops[0] if stops else "",
     )
     write_json_atomic(run_dir / "summary.json", {**asdict(outcome), "versions": versions()})
 

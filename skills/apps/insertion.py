@@ -24,7 +24,7 @@ from skills.files import new_folder, write_json_atomic
 from skills.rl.qtable import choose_policy
 from skills.robot.mujoco import taught_robot
 from skills.teach_data import load_teach
-from skills.trees import load_tree, motion_phases
+from skills.trees import NO_VERDICT, has_verdict, load_tree, motion_phases
 from skills.versions import versions
 
 
@@ -32,7 +32,7 @@ from skills.versions import versions
 class InsertionResult:
     """The robot's verdict, the simulator's truth, and the run's figures."""
 
-    success: bool  # the tree ended in SUCCESS (the robot judges the part seated)
+    success: bool  # the tree ended in SUCCESS with its IsInserted (the robot judges it seated)
     seated_truth: bool  # the simulator's inserted depth reached the cell's success depth
     inserted_depth_mm: float
     steps: int
@@ -44,6 +44,7 @@ class InsertionResult:
     board_offset: tuple[float, float, float]  # dx [m], dy [m], yaw [deg]
     policy: str
     run_dir: str
+    fault: str = ""  # the first safety limit or fault that stopped a motion ("" if none)
 
 
 def run_insertion(
@@ -102,9 +103,12 @@ def run_insertion(
         finally:
             log.close()
         final = robot.truth()
+        stops = robot.stops()
     steps, presses = attempt_counts()
+    judged = motion_only or has_verdict(root)
+    message = result.message if judged else f"{result.message}; {NO_VERDICT}"
     outcome = InsertionResult(
-        result.status == "SUCCESS",
+        result.status == "SUCCESS" and judged,
         final.seated(cell),
         round(final.inserted_depth * 1000, 3),
         steps,
@@ -112,10 +116,11 @@ def run_insertion(
         round(result.sim_s, 3),
         round(result.wall_s, 3),
         round(final.max_contact_force, 2),
-        result.message,
+        message,
         offset,
         table.made_by,
         str(run_dir),
+        stops[0] if stops else "",
     )
     write_json_atomic(run_dir / "summary.json", {**asdict(outcome), "versions": versions()})
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import matplotlib
@@ -13,6 +14,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from skills.apps.cli import refuse_installed
 from skills.apps.training import Episode, train
 from skills.cell import Cell
+from skills.errors import SkillsError
 from skills.files import save_figure_atomic, writing
 from skills.rl.qtable import save_policy
 from skills.teach_data import load_teach
@@ -76,6 +78,31 @@ def _train_and_save(cell, teach, episodes, max_steps, seed, out, fresh, workers,
     checkpoint = out.with_suffix(".checkpoint.json")
     if fresh and checkpoint.exists():
         checkpoint.unlink()
+    try:
+        return _run_and_save(
+            cell, teach, episodes, max_steps, seed, out, checkpoint, workers, reward_kind
+        )
+    except OSError as exc:  # a full disk, say: the last checkpoint is whole (atomic writes)
+        done = _episodes_in(checkpoint)
+        kept = (
+            f"the checkpoint of its first {done} episodes is kept ({checkpoint})"
+            if done
+            else "no checkpoint was written yet"
+        )
+        raise SkillsError(
+            f"{exc.filename or out}: {exc.strerror or exc}; training stopped, {kept}: make room "
+            "and run the same command again to go on from there"
+        ) from exc
+
+
+def _episodes_in(checkpoint: Path) -> int:
+    try:
+        return int(json.loads(checkpoint.read_text())["episodes_done"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return 0
+
+
+def _run_and_save(cell, teach, episodes, max_steps, seed, out, checkpoint, workers, reward_kind):
     table, history, wall = train(
         cell, teach, episodes, max_steps, seed, checkpoint, workers=workers, reward_kind=reward_kind
     )

@@ -55,12 +55,19 @@ class ImpedanceCommands:
         self._result = MotionResult("hold", MotionStatus.IDLE)
         self._kind = "hold"
         self._command_t0 = 0.0
+        self._stops: list[str] = []
+
+    def stops(self) -> list[str]:
+        """Return why motions were stopped by a safety limit (or a fault) since the reset."""
+        return list(self._stops)
 
     def _take_event(self) -> None:
         s = self._loop
         code = int(s.ints[Int.EVENT])
         s.ints[Int.EVENT] = NO_EVENT
         limit = code == LIMIT
+        if limit:
+            self._stops.append(limits.breach_reason(s.breach, float(s.event[0])))
         self._result = MotionResult(
             self._kind,
             MotionStatus.FAILED if limit else MotionStatus.SUCCEEDED,

@@ -224,6 +224,7 @@ class FrankaRobot(ImpedanceCommands):
 
     def _failed(self, reason: str) -> None:
         self._fault = reason
+        self._stops.append(reason)
         if self._result.status is MotionStatus.RUNNING:
             self._result = MotionResult(
                 self._kind, MotionStatus.FAILED, reason, self._now() - self._command_t0

@@ -2,8 +2,16 @@
 tree (:mod:`.yaml_tree`, :mod:`.xml_tree`, both checked by :mod:`.check`)."""
 
 from skills.trees.check import node_types
-from skills.trees.phases import motion_phases, structure
+from skills.trees.phases import NO_VERDICT, has_verdict, motion_phases, structure
 from skills.trees.xml_tree import load_xml_tree
 from skills.trees.yaml_tree import load_tree
 
-__all__ = ["load_tree", "load_xml_tree", "motion_phases", "node_types", "structure"]
+__all__ = [
+    "NO_VERDICT",
+    "has_verdict",
+    "load_tree",
+    "load_xml_tree",
+    "motion_phases",
+    "node_types",
+    "structure",
+]

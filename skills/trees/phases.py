@@ -5,7 +5,15 @@ from __future__ import annotations
 import py_trees
 
 from skills.errors import ConfigError
+from skills.nodes import IsInserted
 from skills.trees.check import UUID
+
+NO_VERDICT = "the tree has no IsInserted node, so the robot gives no verdict on the part"
+
+
+def has_verdict(root: py_trees.behaviour.Behaviour) -> bool:
+    """Return whether the tree judges the part (holds an IsInserted node)."""
+    return any(isinstance(node, IsInserted) for node in root.iterate())
 
 
 def motion_phases(root: py_trees.behaviour.Behaviour) -> py_trees.behaviour.Behaviour:

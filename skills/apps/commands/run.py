@@ -12,7 +12,7 @@ import json
 import sys
 from pathlib import Path
 
-from skills.apps.cli import non_negative_int
+from skills.apps.cli import non_negative_int, outcome_code
 
 
 def _args(argv, prog=None):
@@ -162,7 +162,7 @@ def _franka(cell, args) -> int:
         from dataclasses import asdict
 
         print(json.dumps(asdict(result)))
-    return 0 if result.success else 1
+    return outcome_code(result.success, result.fault)
 
 
 def _tree(cell, args) -> int:
@@ -194,16 +194,23 @@ def _tree(cell, args) -> int:
             f"{result.sim_s:.1f} s simulated in {result.wall_s:.1f} s"
         )
         print(f"run folder: {result.run_dir} (log.jsonl, wrench.png, tree.png, summary.json)")
-        return 0 if result.success else 1
+        return outcome_code(result.success, result.fault)
+    from skills.trees import NO_VERDICT
+
+    says = "seated" if result.success else "not seated"
+    if NO_VERDICT in result.message:
+        says = "nothing (the tree has no IsInserted)"
     print(
         f"{verdict}: inserted depth {result.inserted_depth_mm:.2f} mm (seated at >= "
         f"{cell.slot.success_depth * 1000:.1f} mm); the robot says "
-        f"{'seated' if result.success else 'not seated'}; board moved by "
+        f"{says}; board moved by "
         f"({dx * 1000:.1f}, {dy * 1000:.1f}) mm, {yaw:.1f} deg; {result.steps} steps, "
         f"{result.presses} presses; peak contact force {result.max_contact_force_n:.1f} N; "
         f"{result.sim_s:.1f} s simulated in {result.wall_s:.1f} s"
     )
     print(f"tree: {result.message}")
+    if result.fault:
+        print(f"stopped by: {result.fault}")
     print(f"policy: {result.policy}")
     print(f"run folder: {result.run_dir} (log.jsonl, wrench.png, tree.png, summary.json)")
     if args.json:
@@ -219,9 +226,10 @@ def _tree(cell, args) -> int:
             "run_dir",
             "message",
             "policy",
+            "fault",
         )
         print(json.dumps({k: getattr(result, k) for k in keys}))
-    return 0 if result.success else 1
+    return outcome_code(result.success, result.fault)
 
 
 def _demo(cell, args) -> int:
