@@ -9,9 +9,13 @@ centre of the slot opening, z out of the slot, x along its length) and the end e
 
 from __future__ import annotations
 
+import os
+import stat
+import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from skills.config import parse, spec
@@ -89,7 +93,10 @@ class Board:
     size: Vec3 = spec("plate length, width, thickness", "m")
     pose: Pose = spec("board top-surface centre in the robot base frame")
     slot_pose: Pose = spec("slot frame in the board frame (z out of the slot)")
-    texture: str = spec("image file for the board surface, relative to the cell file")
+    texture: str = spec(
+        "PNG image of the board surface: a regular file in the cell's folder, relative to the "
+        "cell file (no links; at most 8192 px a side and 64 MB)"
+    )
     randomisation: Randomisation = spec("board pose randomisation ranges")
 
 
@@ -424,11 +431,49 @@ def load_cell(path: str | Path) -> Cell:
     return cell
 
 
+MAX_ASSET_BYTES = 64 * 2**20  # an image file larger than this is not a board texture
+MAX_TEXTURE_PX = 8192  # [px] a side; GL's texture limit on common hardware, 2x a 4K photo
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def _check_asset(folder: Path, name: str, key: str, src) -> None:
+    """An asset is a regular PNG file inside the cell's folder, of a sane size, decodable.
+
+    Raises:
+        ConfigError: naming the line of ``key``, what is wrong and what is allowed.
+    """
+    path = folder / name
+    if Path(name).is_absolute() or ".." in Path(name).parts:
+        raise src.error(key, f"must be a path inside the cell's folder ({folder}), got '{name}'")
+    if not os.path.lexists(path):
+        raise src.error(key, f"names a missing asset: {path}")
+    if any(p.is_symlink() for p in [path, *path.parents] if folder in [p, *p.parents]):
+        raise src.error(
+            key, f"is a link ({path}); assets must be regular files in the cell's folder"
+        )
+    info = path.stat()
+    if not stat.S_ISREG(info.st_mode):
+        raise src.error(key, f"is not a regular file: {path}")
+    if info.st_size > MAX_ASSET_BYTES:
+        raise src.error(
+            key, f"is {info.st_size / 2**20:.0f} MB, over {MAX_ASSET_BYTES // 2**20} MB: {path}"
+        )
+    with open(path, "rb") as f:
+        header = f.read(24)
+    if header[:8] != PNG_SIGNATURE or header[12:16] != b"IHDR":
+        raise src.error(key, f"must be a PNG image: {path}")
+    width, height = struct.unpack(">II", header[16:24])
+    if not (0 < width <= MAX_TEXTURE_PX and 0 < height <= MAX_TEXTURE_PX):
+        raise src.error(key, f"is {width}x{height} px; at most {MAX_TEXTURE_PX} px a side: {path}")
+    image = cv2.imdecode(np.fromfile(path, np.uint8), cv2.IMREAD_COLOR)
+    if image is None:
+        raise src.error(key, f"cannot be decoded as a PNG image (damaged?): {path}")
+
+
 def _check_relations(cell: Cell, src) -> None:
     """Checks that involve more than one key."""
     part, slot, cam = cell.part, cell.slot, cell.camera
-    if not cell.texture_path.is_file():
-        raise src.error("board.texture", f"names a missing asset: {cell.texture_path}")
+    _check_asset(cell.directory, cell.board.texture, "board.texture", src)
     if abs(part.notch_offset) + part.notch_width / 2 >= part.width / 2:
         raise src.error(
             "part.notch_offset", f"puts the notch off the part, got {part.notch_offset}"

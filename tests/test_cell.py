@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import re
+import shutil
 from pathlib import Path
 
 import pytest
@@ -84,10 +85,11 @@ def add_line(after: str, line: str, text: str = RAM_TEXT) -> tuple[str, int]:
 
 
 def write_cell(tmp_path: Path, text: str | bytes, name: str = "ram.yaml") -> Path:
-    """Write a cell file into ``tmp_path`` with ``assets`` (linked) next to it."""
+    """Write a cell file into ``tmp_path`` with ``assets`` (a copy: links are refused) next to
+    it."""
     assets = tmp_path / "assets"
     if not assets.exists():
-        assets.symlink_to(CELLS / "assets", target_is_directory=True)
+        shutil.copytree(CELLS / "assets", assets)
     path = tmp_path / name
     if isinstance(text, bytes):
         path.write_bytes(text)
@@ -146,15 +148,12 @@ def test_limits_are_inclusive_where_declared(tmp_path: Path) -> None:
     assert cell.controller.translational_stiffness == 3000.0
 
 
-def test_yaml_anchors_and_absolute_texture(tmp_path: Path) -> None:
+def test_yaml_anchors(tmp_path: Path) -> None:
     text, _ = set_value(
         "taught.global_view", "&view {xyz: [0.04, 0.03, 0.0345], rpy_deg: [180, 0, 90]}"
     )
     text, _ = set_value("taught.detailed_view", "*view", text)
-    text, _ = set_value("board.texture", str(CELLS / "assets" / "motherboard.png"), text)
-    path = tmp_path / "ram.yaml"  # no assets folder next to it: the absolute path must resolve
-    path.write_text(text, encoding="utf-8")
-    cell = load_cell(path)
+    cell = load_cell(write_cell(tmp_path, text))
     assert cell.taught.detailed_view == cell.taught.global_view
 
 
@@ -409,7 +408,7 @@ VALUE_ERRORS = [
         id="missing-texture",
     ),
     pytest.param(
-        "board.texture", "assets", ["board.texture names a missing asset"], id="texture-is-a-folder"
+        "board.texture", "assets", ["board.texture is not a regular file"], id="texture-is-a-folder"
     ),
 ]
 

@@ -11,6 +11,7 @@ import importlib.util
 import json
 import math
 import re
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -35,7 +36,7 @@ FUZZ = settings(
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
 )
 WORK = Path(tempfile.mkdtemp(prefix="fuzz-"))
-(WORK / "assets").symlink_to(ROOT / "cells" / "assets", target_is_directory=True)
+shutil.copytree(ROOT / "cells" / "assets", WORK / "assets")  # a copy: links are refused
 
 # values a YAML author (or a broken editor) may leave after a key
 NASTY = st.sampled_from(

@@ -27,7 +27,7 @@ def render() -> str:
 
 
 def main() -> int:
-    out = Path(__file__).resolve().parents[1] / "docs" / "cell-reference.md"
+    out = Path(__file__).resolve().parents[2] / "docs" / "cell-reference.md"
     out.write_text(render(), encoding="utf-8")
     print(f"wrote {out}")
     return 0
