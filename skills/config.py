@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
+import stat
 import types
 import typing
 from pathlib import Path
@@ -54,14 +56,64 @@ class Source:
         return ConfigError(f"{self.path}:{line}: {where}{message}")
 
 
-def compose(path: Path) -> tuple[yaml.Node | None, Source]:
-    """Read ``path`` and compose its YAML node tree; syntax errors become ConfigError."""
+MAX_FILE_BYTES = 2**20  # a cell or tree file is a few KB; this is 250 times the largest
+MAX_NODES = 20_000  # YAML nodes once aliases are expanded (a cell has ~400, a tree ~150)
+MAX_DEPTH = 64  # nesting of mappings and lists (a cell nests 4 deep, a tree ~8)
+
+
+def read_input(path: Path, limit: int = MAX_FILE_BYTES) -> bytes:
+    """Return the bytes of a cell or tree file: a regular file of at most ``limit`` bytes.
+
+    Raises:
+        ConfigError: missing, unreadable, not a regular file (a device, a pipe, a folder) or
+            too large; read no further than the limit either way.
+    """
+    path = Path(path)
     try:
-        data = path.read_bytes()
+        info = os.stat(path)
+        if not stat.S_ISREG(info.st_mode):
+            raise ConfigError(f"{path}: cannot read: not a regular file (a device, pipe or folder)")
+        if info.st_size > limit:
+            raise ConfigError(
+                f"{path}:1: cannot read: {info.st_size} bytes, over the {limit} a file may have"
+            )
+        with open(path, "rb") as f:
+            data = f.read(limit + 1)
     except FileNotFoundError:
         raise ConfigError(f"{path}: no such file") from None
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    if len(data) > limit:  # it grew while being read
+        raise ConfigError(f"{path}:1: cannot read: over the {limit} bytes a file may have")
+    return data
+
+
+def _check_extent(node: yaml.Node, path: Path) -> None:
+    """Refuse a YAML node tree that expands (aliases counted each time) past ``MAX_NODES`` or
+    nests deeper than ``MAX_DEPTH``: walked without recursion, stopping at the cap, so an
+    alias bomb costs no more than the cap."""
+    stack = [(node, 1)]
+    count = 0
+    while stack:
+        item, depth = stack.pop()
+        count += 1
+        line = item.start_mark.line + 1
+        if count > MAX_NODES:
+            raise ConfigError(
+                f"{path}:{line}: more than {MAX_NODES} YAML values once its aliases are "
+                "expanded; a cell or tree file has a few hundred"
+            )
+        if depth > MAX_DEPTH:
+            raise ConfigError(f"{path}:{line}: nested more than {MAX_DEPTH} deep")
+        if isinstance(item, yaml.MappingNode):
+            stack.extend((n, depth + 1) for pair in item.value for n in pair)
+        elif isinstance(item, yaml.SequenceNode):
+            stack.extend((n, depth + 1) for n in item.value)
+
+
+def compose(path: Path) -> tuple[yaml.Node | None, Source]:
+    """Read ``path`` and compose its YAML node tree; syntax errors become ConfigError."""
+    data = read_input(path)
     try:
         # universal newlines, as Path.read_text, so YAML lines are editor lines
         text = data.decode("utf-8").replace("\r\n", "\n").replace("\r", "\n")
@@ -92,6 +144,8 @@ def compose(path: Path) -> tuple[yaml.Node | None, Source]:
         raise ConfigError(f"{path}:{line}: invalid YAML: {problem}") from None
     except RecursionError:
         raise ConfigError(f"{path}:1: invalid YAML: nested too deeply") from None
+    if node is not None:
+        _check_extent(node, path)
     return node, Source(path, {})
 
 

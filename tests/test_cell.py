@@ -738,7 +738,7 @@ FILE_ERRORS = [
         id="not-utf8",
     ),
     pytest.param(
-        lambda: ((CELLS / "assets" / "motherboard.png").read_bytes(), 1),
+        lambda: ((CELLS / "assets" / "motherboard.png").read_bytes()[:4096], 1),
         ["cannot read: not UTF-8 text", "0x89"],
         id="binary-junk-png",
     ),

@@ -14,7 +14,7 @@ from xml.parsers import expat
 import py_trees
 from py_trees.parsers.behaviour_tree_xml import parse_behaviour_tree_xml
 
-from skills.errors import ConfigError
+from skills.config import MAX_DEPTH, MAX_NODES, read_input
 from skills.nodes import NODE_TYPES
 from skills.trees.check import LOG, PARSER_ERRORS, Element, File, build_node
 
@@ -30,24 +30,32 @@ def _attribute_line(lines: list[str], start: int, name: str) -> int:
 
 def _read_xml(f: File) -> Element:
     """Parse the file into elements with their lines (ElementTree keeps none)."""
-    try:
-        data = f.path.read_bytes()
-    except FileNotFoundError:
-        raise ConfigError(f"{f.path}: no such file") from None
-    except OSError as exc:
-        raise ConfigError(f"{f.path}: cannot read: {exc.strerror or exc}") from None
+    data = read_input(f.path)
     parser = expat.ParserCreate(namespace_separator="}")  # as ElementTree, which py_trees uses
     stack = [Element("", {}, 0, [])]
     lines = data.decode("utf-8", "replace").splitlines()
+    count = [0]
 
     def start(tag: str, attrs: dict[str, str]) -> None:
         line = parser.CurrentLineNumber
+        count[0] += 1
+        if count[0] > MAX_NODES:
+            raise f.error(line, f"more than {MAX_NODES} elements; a tree file has a few hundred")
+        if len(stack) > MAX_DEPTH:
+            raise f.error(line, f"nested more than {MAX_DEPTH} deep")
         located = {k: (v, _attribute_line(lines, line, k)) for k, v in attrs.items()}
         stack.append(Element(tag, located, line, []))
         stack[-2].children.append(stack[-1])
 
+    def doctype(*args) -> None:
+        raise f.error(
+            parser.CurrentLineNumber,
+            "a <!DOCTYPE> is not allowed in a tree file (no DTDs, no entities)",
+        )
+
     parser.StartElementHandler = start
     parser.EndElementHandler = lambda tag: stack.pop()
+    parser.StartDoctypeDeclHandler = doctype
     try:
         parser.Parse(data, True)
     except expat.ExpatError as exc:
