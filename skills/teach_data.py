@@ -12,6 +12,7 @@ import contextlib
 import datetime
 import json
 import tempfile
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,6 +20,7 @@ import cv2
 import numpy as np
 
 from skills.cell import Cell
+from skills.config import read_input
 from skills.errors import BusyError, ConfigError
 from skills.files import (
     recover_folder,
@@ -34,6 +36,7 @@ from skills.vision.frames import RGBDFrame
 FORMAT = "skills.teach"
 VERSION = 1
 TEACH_COMMAND = "python tools/teach.py --cell {cell}"
+MAX_META_BYTES = 2**20  # teach.json is a few KB
 TOOL_RANGE = 0.3  # [m] the hand and the part are nearer than this to the camera
 TOOL_DEPTH_MATCH = 0.01  # [m] and appear at the same depth in both taught images
 TOOL_MARGIN_PX = 6  # [px] grown by this much (keypoints have a footprint)
@@ -137,23 +140,96 @@ def save_teach(data: TeachData, folder: Path, picture_png: bytes | None, force: 
     return folder
 
 
-def _load_frame(folder: Path, name: str, meta: dict, cell: Cell) -> RGBDFrame:
-    with np.load(folder / f"{name}.npz") as npz:
-        rgb, depth = npz["rgb"], npz["depth"]
-    expected = (cell.camera.height, cell.camera.width)
-    if rgb.shape[:2] != expected or depth.shape != expected:
+ROTATION_ATOL = 1e-6  # a taught pose's rotation is orthonormal to this (JSON keeps 17 digits)
+
+
+def _array_headers(path: Path, expected: dict) -> None:
+    """Check an .npz archive's arrays from their headers, before anything is decompressed:
+    the names, each array's shape and type (``expected``: name -> (shape, dtype)).
+
+    Raises:
+        ConfigError: a damaged archive, a missing or extra array, a wrong shape or type.
+    """
+    try:
+        with zipfile.ZipFile(path) as archive:
+            names = sorted(archive.namelist())
+            if names != sorted(f"{k}.npy" for k in expected):
+                raise ConfigError(f"{path}: holds {names}, expected {sorted(expected)} arrays")
+            for name, (shape, dtype) in expected.items():
+                with archive.open(f"{name}.npy") as f:
+                    version = np.lib.format.read_magic(f)
+                    header = (
+                        np.lib.format.read_array_header_1_0
+                        if version == (1, 0)
+                        else np.lib.format.read_array_header_2_0
+                    )
+                    found, _, kind = header(f)
+                if found != shape or kind != np.dtype(dtype):
+                    raise ConfigError(
+                        f"{path}: '{name}' is {kind} {found}, expected {np.dtype(dtype)} {shape} "
+                        "(the cell's camera); teach again"
+                    )
+    except ConfigError:
+        raise
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+        raise ConfigError(f"{path}: damaged image archive ({exc}); teach again") from None
+
+
+def _matrix(value, shape: tuple, where: str) -> np.ndarray:
+    m = np.array(value, float)
+    if m.shape != shape or not np.all(np.isfinite(m)):
+        raise ConfigError(f"{where} must be a finite {shape[0]}x{shape[1]} matrix, got {value!r}")
+    return m
+
+
+def _pose(value, where: str) -> np.ndarray:
+    """A rigid transform: finite, 4x4, a proper rotation, [0 0 0 1] below."""
+    T = _matrix(value, (4, 4), where)
+    R = T[:3, :3]
+    with np.errstate(all="ignore"):  # huge entries overflow: not a rotation either way
+        rigid = np.allclose(R.T @ R, np.eye(3), atol=ROTATION_ATOL) and np.linalg.det(R) > 0
+    if not rigid or not np.allclose(T[3], (0, 0, 0, 1)):
         raise ConfigError(
-            f"{folder / (name + '.npz')}: image is {rgb.shape[1]}x{rgb.shape[0]}, the cell's "
-            f"camera is {expected[1]}x{expected[0]}; teach again"
+            f"{where} must be a rigid transform (a rotation, no scale), got {value!r}"
         )
+    return T
+
+
+def _intrinsics(value, width: int, height: int, where: str) -> np.ndarray:
+    K = _matrix(value, (3, 3), where)
+    usable = K[0, 0] > 0 and K[1, 1] > 0 and 0 < K[0, 2] < width and 0 < K[1, 2] < height
+    if not usable or not np.allclose(K[2], (0, 0, 1)) or K[1, 0] != 0:
+        raise ConfigError(
+            f"{where} must be a camera matrix (fx, fy > 0, the principal point in the "
+            f"{width}x{height} image, [0 0 1] below), got {value!r}"
+        )
+    return K
+
+
+def _load_frame(folder: Path, name: str, meta: dict, cell: Cell) -> RGBDFrame:
+    path = folder / f"{name}.npz"
+    h, w = cell.camera.height, cell.camera.width
+    _array_headers(path, {"rgb": ((h, w, 3), np.uint8), "depth": ((h, w), np.float32)})
+    with np.load(path) as npz:
+        rgb, depth = npz["rgb"], npz["depth"]
+    if not np.all(np.isfinite(depth)) or depth.min() < 0:
+        raise ConfigError(f"{path}: the depth image holds NaN, infinite or negative values")
+    where = f"{folder / 'teach.json'}: {name}"
     return RGBDFrame(
         rgb,
         depth,
-        np.array(meta["K"], float),
-        np.array(meta["T_cam_ee"], float),
-        np.array(meta["pose_ee_in_base"], float),
-        float(meta["time"]),
+        _intrinsics(meta["K"], w, h, f"{where}.K"),
+        _pose(meta["T_cam_ee"], f"{where}.T_cam_ee"),
+        _pose(meta["pose_ee_in_base"], f"{where}.pose_ee_in_base"),
+        _finite(meta["time"], f"{where}.time"),
     )
+
+
+def _finite(value, where: str) -> float:
+    number = float(value)
+    if not np.isfinite(number):
+        raise ConfigError(f"{where} must be a finite number, got {value!r}")
+    return number
 
 
 def load_teach(cell: Cell, folder: Path | None = None) -> TeachData:
@@ -172,7 +248,9 @@ def load_teach(cell: Cell, folder: Path | None = None) -> TeachData:
     if not meta_path.exists():
         raise ConfigError(f"{folder}: no teach data; make it with: {hint}")
     try:
-        meta = json.loads(meta_path.read_text())
+        meta = json.loads(read_input(meta_path, MAX_META_BYTES).decode("utf-8"))
+        if not isinstance(meta, dict):
+            raise ConfigError(f"{meta_path}: not teach data (a JSON object); teach again")
         if meta.get("format") != FORMAT or meta.get("version") != VERSION:
             raise ConfigError(
                 f"{meta_path}: not teach data of version {VERSION}; teach again with: {hint}"
@@ -182,18 +260,21 @@ def load_teach(cell: Cell, folder: Path | None = None) -> TeachData:
                 f"{meta_path}: taught for cell '{meta['cell']}', not '{cell.name}'; "
                 f"teach again with: {hint}"
             )
+        seed = meta.get("robot_seed", 0)
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ConfigError(f"{meta_path}: robot_seed must be a whole number >= 0, got {seed!r}")
         return TeachData(
             meta["cell"],
             _load_frame(folder, "global", meta["global"], cell),
             _load_frame(folder, "detailed", meta["detailed"], cell),
-            np.array(meta["T_seated"], float),
-            meta["robot"],
-            meta["created"],
-            int(meta.get("robot_seed", 0)),
+            _pose(meta["T_seated"], f"{meta_path}: T_seated"),
+            str(meta["robot"]),
+            str(meta["created"]),
+            seed,
         )
     except ConfigError:
         raise
-    except (OSError, ValueError, KeyError, TypeError) as exc:
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
         raise ConfigError(
             f"{folder}: unreadable teach data ({exc}); teach again with: {hint}"
         ) from exc

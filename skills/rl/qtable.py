@@ -13,12 +13,14 @@ from pathlib import Path
 import numpy as np
 
 from skills.cell import Cell
+from skills.config import read_input
 from skills.errors import ConfigError
 from skills.files import write_json_atomic
 from skills.rl.actions import N_ACTIONS, NAMES
 from skills.rl.encoding import N_STATES, index, state_of
 from skills.versions import versions
 
+MAX_POLICY_BYTES = 16 * 2**20  # a policy file is about 60 KB
 FORMAT = "skills.policy"
 VERSION = 1
 
@@ -144,8 +146,11 @@ def load_policy(path: Path, cell: Cell) -> QTable:
         raise ConfigError(
             f"{path}: no policy; make one with: python tools/train.py --cell {cell.path}"
         )
+    data = read_input(path, MAX_POLICY_BYTES)
     try:
-        doc = json.loads(path.read_text())
+        doc = json.loads(data.decode("utf-8"))
+        if not isinstance(doc, dict):
+            raise ConfigError(f"{path}: not a policy file (a JSON object)")
         if doc.get("format") != FORMAT or doc.get("version") != VERSION:
             raise ConfigError(f"{path}: not a policy file of version {VERSION}")
         if list(doc["actions"]["names"]) != list(NAMES):
@@ -153,6 +158,13 @@ def load_policy(path: Path, cell: Cell) -> QTable:
         q = np.array(doc["q"], float)
         if q.shape != (N_STATES, N_ACTIONS):
             raise ConfigError(f"{path}: table is {q.shape}, expected {(N_STATES, N_ACTIONS)}")
+        bad = np.argwhere(~np.isfinite(q))
+        if len(bad):
+            row, col = bad[0]
+            raise ConfigError(
+                f"{path}: the table holds {len(bad)} values that are NaN or infinite (first: "
+                f"state {row}, action {NAMES[col]}); train it again"
+            )
         table = QTable(
             q,
             doc["cell"],
@@ -164,8 +176,11 @@ def load_policy(path: Path, cell: Cell) -> QTable:
         )
     except ConfigError:
         raise
-    except (ValueError, KeyError, TypeError) as exc:
+    except (ValueError, KeyError, TypeError, AttributeError) as exc:
         raise ConfigError(f"{path}: malformed policy file ({exc})") from exc
+    numbers = (table.force_threshold, table.moment_threshold, table.step)
+    if not all(np.isfinite(v) and v > 0 for v in numbers):
+        raise ConfigError(f"{path}: thresholds and step must be finite and > 0, got {numbers}")
     reason = table.fits(cell)
     if reason:
         raise ConfigError(f"{path}: {reason}; train one for this cell")
