@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import re
 import stat
 import types
 import typing
@@ -172,7 +173,17 @@ def _scalar(node: yaml.Node, key: str, src: Source, expected: str = "a single va
 _CONSTRUCT_ERRORS = (yaml.YAMLError, ValueError, TypeError, OverflowError)
 
 
+# YAML 1.1 (PyYAML) reads 1e308 as text, for want of a dot; YAML 1.2 and JSON as a number
+_EXPONENT_FLOAT = re.compile(r"^[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+$")
+
+
 def _construct(node: yaml.ScalarNode) -> Any:
+    if (
+        node.style is None
+        and node.tag == "tag:yaml.org,2002:str"
+        and _EXPONENT_FLOAT.match(node.value)
+    ):
+        return float(node.value)
     loader = yaml.SafeLoader("")
     try:
         return loader.construct_object(node, deep=True)

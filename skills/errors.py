@@ -17,6 +17,10 @@ class BusyError(SkillsError):
     """An output is being written by another process (the message names it)."""
 
 
+class PortError(SkillsError):
+    """A node read a port value it cannot use (the wrong type, outside the node's range)."""
+
+
 class RobotError(SkillsError):
     """The robot cannot do what was asked (limits, lost connection, controller fault)."""
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import time
 
 import pytest
@@ -78,3 +79,20 @@ def test_a_file_over_the_size_cap_is_not_read(tmp_path, load):
 def test_the_shipped_files_are_far_under_the_caps():
     for path in [*(ROOT / "cells").glob("*.yaml"), *(ROOT / "trees").rglob("*.*")]:
         assert path.stat().st_size < MAX_FILE_BYTES / 50
+
+
+@pytest.mark.parametrize(
+    ("value", "says"),
+    [("1e1", None), ("2.5E+1", None), ("1e308", "must be <="), ("'1e1'", "must be a number")],
+)
+def test_a_number_with_an_exponent_is_a_number(tmp_path, value, says):
+    """YAML 1.1 reads 1e1 as text; a cell reads it as YAML 1.2 and JSON do (quoted, text)."""
+    cell_text = (ROOT / "cells" / "ram.yaml").read_text()
+    shutil.copytree(ROOT / "cells" / "assets", tmp_path / "assets")
+    path = tmp_path / "ram.yaml"
+    path.write_text(cell_text.replace("  force: 25.0", f"  force: {value}", 1))
+    if says is None:
+        assert load_cell(path).press.force == float(value)
+    else:
+        with pytest.raises(ConfigError, match=says):
+            load_cell(path)

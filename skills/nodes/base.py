@@ -4,6 +4,7 @@ parameters that fall back to the cell's values when the tree does not set them."
 from __future__ import annotations
 
 import enum
+import functools
 from typing import Any
 
 import numpy as np
@@ -11,7 +12,7 @@ import py_trees
 from py_trees.common import Status
 from py_trees.ports import BehaviourWithPorts, NoDataAvailable, PortInformation
 
-from skills.errors import RobotError, SkillsError
+from skills.errors import PortError, RobotError, SkillsError
 from skills.robot.interface import MotionStatus
 from skills.vision.frames import frame_problem
 
@@ -48,6 +49,15 @@ class SkillNode(BehaviourWithPorts):
         super().__init__(name=name, behaviour_class_name=behaviour_class_name, **kwargs)
         self.robot = self.cell = self.rng = self.teach = self.policy = None
         self._deadline = np.inf
+        self._port_error = ""
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        """Make a bad port value a clean failure of the node: the arm held, the reason given
+        (a value read from the blackboard is only known when the node reads it)."""
+        super().__init_subclass__(**kwargs)
+        for name in ("initialise", "update"):
+            if name in vars(cls):
+                setattr(cls, name, _failing_on_bad_ports(vars(cls)[name], name))
 
     def setup(self, **kwargs: Any) -> None:
         """Take the runtime objects this node needs from ``tree.setup(**kwargs)``."""
@@ -55,26 +65,40 @@ class SkillNode(BehaviourWithPorts):
             if kwargs.get(name) is None:
                 raise SkillsError(f"{self.name}: tree.setup() was not given '{name}'")
             setattr(self, name, kwargs[name])
-        for port, (lo, hi) in self.LIMITS.items():
-            value = self.param(port, None)
-            if value is not None and not lo <= value <= hi:
-                raise SkillsError(
-                    f"{self.name.rpartition('.')[2]} ({type(self).__name__}): {port} must be "
-                    f"in [{lo:g}, {hi:g}], got {value:g}"
-                )
+        for port in self.LIMITS:
+            client = self.blackboard_client
+            key = client.remappings.get(client.absolute_name(port), "")
+            if key.endswith(f"/{port}__const") or not key:  # a literal: known now, refuse now
+                self.param(port, None)
 
     def param(self, port: str, fallback: Any = None) -> Any:
-        """Return the port's value from the tree, else ``fallback`` (typically the cell's)."""
+        """Return the port's value from the tree, else ``fallback`` (typically the cell's).
+
+        Raises:
+            PortError: the value (a literal, or what another node wrote to the blackboard)
+                is not of the port's type, or outside the node's range for it.
+        """
         try:
             value = self.get_input(port, default=fallback)
         except NoDataAvailable:  # not set by the tree, no default, no fallback: "none"
             return None
+        except TypeError as exc:  # py_trees' own check of the port's type
+            raise PortError(f"{self._label()}: port '{port}': {exc}") from None
         if isinstance(value, enum.Enum):
             return value.value
         info = self.input_ports()[port]
         if isinstance(value, int) and not isinstance(value, bool) and info.data_type is not int:
-            return float(value)
+            value = float(value)
+        if port in self.LIMITS and isinstance(value, (int, float)):
+            lo, hi = self.LIMITS[port]
+            if not lo <= value <= hi:
+                raise PortError(
+                    f"{self._label()}: {port} must be in [{lo:g}, {hi:g}], got {value:g}"
+                )
         return value
+
+    def _label(self) -> str:
+        return f"{self.name.rpartition('.')[2]} ({type(self).__name__})"
 
     def now(self) -> float:
         """Return the robot's clock [s]."""
@@ -117,6 +141,29 @@ class SkillNode(BehaviourWithPorts):
         ended has nothing to stop, and a sibling may be commanding the robot by now)."""
         if new_status is Status.INVALID and self.status is Status.RUNNING and self.robot:
             self.robot.hold()
+
+
+def _failing_on_bad_ports(method, name: str):
+    """Wrap a node's ``initialise`` or ``update``: a PortError fails the node cleanly."""
+
+    @functools.wraps(method)
+    def wrapper(self, *args, **kwargs):
+        if name == "update" and self._port_error:
+            message, self._port_error = self._port_error, ""
+            if self.robot is not None:
+                self.robot.hold()
+            return self.fail(message)
+        try:
+            return method(self, *args, **kwargs)
+        except PortError as exc:
+            if name == "initialise":  # py_trees calls update next: it fails there
+                self._port_error = str(exc)
+                return None
+            if self.robot is not None:
+                self.robot.hold()
+            return self.fail(str(exc))
+
+    return wrapper
 
 
 def running(node: py_trees.behaviour.Behaviour, message: str) -> Status:
