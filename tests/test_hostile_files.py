@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import shutil
+import subprocess
+import sys
 import time
 
 import pytest
@@ -96,3 +98,44 @@ def test_a_number_with_an_exponent_is_a_number(tmp_path, value, says):
     else:
         with pytest.raises(ConfigError, match=says):
             load_cell(path)
+
+
+BOMBS = """
+import resource, sys, time
+from skills.cell import load_cell
+from skills.errors import ConfigError
+from skills.trees import load_tree
+start = time.perf_counter()
+refused = 0
+for path in sys.argv[1:]:
+    load = load_cell if path.endswith("cell.yaml") else load_tree
+    try:
+        load(path)
+    except ConfigError:
+        refused += 1
+peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # [MB] (Linux: kB)
+print(refused, round(time.perf_counter() - start, 2), round(peak))
+"""
+
+
+def test_every_small_hostile_file_is_refused_within_10_s_and_500_mb(tmp_path):
+    """In a process of their own, so the peak memory is theirs (with the package imported)."""
+    files = {
+        "bomb-cell.yaml": LAUGHS + "part: *j\n",
+        "bomb-tree.yaml": LAUGHS + "tree: *j\n",
+        "deep-tree.yaml": "tree: " + "[" * 5000 + "]" * 5000 + "\n",
+        "entities-tree.xml": '<?xml version="1.0"?>\n<!DOCTYPE r [<!ENTITY a "x">]>\n<root/>\n',
+        "wide-tree.xml": "<root>" + "<a/>" * (MAX_NODES + 1) + "</root>\n",
+    }
+    paths = []
+    for name, text in files.items():
+        (tmp_path / name).write_text(text)
+        paths.append(str(tmp_path / name))
+    paths += ["/dev/zero"]  # as a tree
+    done = subprocess.run(
+        [sys.executable, "-c", BOMBS, *paths], cwd=ROOT, capture_output=True, text=True, timeout=60
+    )
+    assert done.returncode == 0, done.stderr
+    refused, seconds, peak_mb = done.stdout.split()
+    assert int(refused) == len(paths)
+    assert float(seconds) < 10.0 and int(peak_mb) < 500

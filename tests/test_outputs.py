@@ -109,3 +109,22 @@ def test_time_is_not_what_separates_two_runs(tmp_path):
     """The same stem twice in one second: the second gets a suffix, never the first's folder."""
     first, second = new_folder(tmp_path, "ram-seed3-1"), new_folder(tmp_path, "ram-seed3-1")
     assert first != second and second.name == "ram-seed3-1-2"
+
+
+@pytest.mark.sim
+def test_two_trainings_into_one_policy_one_trains_the_other_is_refused(tmp_path):
+    out = tmp_path / "ram.json"
+    command = [sys.executable, "tools/train.py", "--cell", "cells/ram.yaml", "--out", str(out),
+               "--episodes", "2", "--max-steps", "2", "--workers", "1"]  # fmt: skip
+    runs = [
+        subprocess.Popen(
+            command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        )
+        for _ in "ab"
+    ]
+    ends = [(p.wait(timeout=300), p.communicate()[1]) for p in runs]
+    codes = sorted(code for code, _ in ends)
+    assert codes == [0, 2], ends
+    refused = next(err for code, err in ends if code == 2)
+    assert "the policy is being written by process" in refused
+    assert json.loads(out.read_text())["meta"]["episodes"] == 2

@@ -3,6 +3,10 @@ value out of the node's range fails the node cleanly, with the reason, the arm h
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
+
 import numpy as np
 import py_trees
 import pytest
@@ -11,6 +15,7 @@ from py_trees.common import Status
 from skills.errors import PortError
 from skills.nodes import Retreat
 from skills.robot.interface import MotionResult, MotionStatus, RobotState
+from tests.conftest import ROOT
 
 
 class _Robot:
@@ -73,3 +78,33 @@ def test_a_literal_out_of_range_is_refused_when_the_tree_is_set_up(ram_cell):
     node.setup_ports({"distance": "/" + py_trees.ports.CONST_PREFIX + "807"})
     with pytest.raises(PortError, match="distance must be in"):
         node.setup(robot=_Robot(), cell=ram_cell)
+
+
+WIRED_WRONG = """
+tree:
+  type: Sequence
+  children:
+    - {type: MoveToPose, pose: global_view}
+    - {type: PBVSRoughLocate, correction: "{board_correction}"}
+    - {type: Retreat, distance: "{board_correction}"}
+    - {type: IsInserted}
+"""
+
+
+@pytest.mark.sim
+def test_a_run_with_a_port_wired_to_the_wrong_type_ends_cleanly_with_its_folder(tmp_path):
+    """The rough locate writes a 4x4 correction; a back-off that reads it as its distance
+    fails with the reason, and the run still gets its result line, summary and plots."""
+    tree = tmp_path / "wired.yaml"
+    tree.write_text(WIRED_WRONG)
+    run = [sys.executable, "tools/run.py", str(tree), "--cell", "cells/ram.yaml", "--quiet",
+           "--json", "--runs", str(tmp_path / "runs")]  # fmt: skip
+    done = subprocess.run(run, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 1, done.stderr  # not seated: a clean failure, not a crash
+    assert "Traceback" not in done.stderr
+    result = json.loads(done.stdout.splitlines()[-1])
+    assert "Retreat): port 'distance'" in result["message"]
+    folder = tmp_path / "runs" / result["run_dir"].rpartition("/")[2]
+    last = json.loads((folder / "log.jsonl").read_text().splitlines()[-1])
+    assert last["result"] == "FAILURE"
+    assert all((folder / f).exists() for f in ("summary.json", "wrench.png", "tree.png"))
