@@ -135,7 +135,10 @@ def _policy(tmp_path, change):
 @pytest.mark.parametrize(
     ("change", "says"),
     [
-        (lambda d: d["q"][7].__setitem__(2, float("nan")), "values that are NaN or infinite"),
+        (
+            lambda d: d["q"][7].__setitem__(2, float("nan")),
+            "holds 1 NaN or infinite value (first: state 7",
+        ),
         (lambda d: d["q"].pop(), "table is (728, 6)"),
         (lambda d: d["encoding"].update(force_threshold=-4), "must be finite and > 0"),
         (lambda d: d.update(q="nan"), "table is (), expected (729, 6)"),

@@ -162,8 +162,9 @@ def load_policy(path: Path, cell: Cell) -> QTable:
         if len(bad):
             row, col = bad[0]
             raise ConfigError(
-                f"{path}: the table holds {len(bad)} values that are NaN or infinite (first: "
-                f"state {row}, action {NAMES[col]}); train it again"
+                f"{path}: the table holds {len(bad)} NaN or infinite "
+                f"value{'s' if len(bad) > 1 else ''} (first: state {row}, action {NAMES[col]}); "
+                "train it again"
             )
         table = QTable(
             q,
