@@ -101,7 +101,7 @@ def test_a_number_with_an_exponent_is_a_number(tmp_path, value, says):
 
 
 BOMBS = """
-import resource, sys, time
+import sys, time
 from skills.cell import load_cell
 from skills.errors import ConfigError
 from skills.trees import load_tree
@@ -113,7 +113,9 @@ for path in sys.argv[1:]:
         load(path)
     except ConfigError:
         refused += 1
-peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # [MB] (Linux: kB)
+# VmHWM is this process's own peak (ru_maxrss keeps its parent's across fork and exec)
+status = open("/proc/self/status").read()
+peak = int(status.split("VmHWM:")[1].split()[0]) / 1024  # [MB]
 print(refused, round(time.perf_counter() - start, 2), round(peak))
 """
 
