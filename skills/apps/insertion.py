@@ -16,16 +16,14 @@ from pathlib import Path
 import numpy as np
 import py_trees
 
-from skills.apps.plots import plot_tree, plot_wrench
-from skills.apps.runner import JsonLog, attempt_counts, run_tree
+from skills.apps.runner import JsonLog, attempt_counts, finish_run_folder, run_tree
 from skills.apps.trial import start_trial
 from skills.cell import Cell
-from skills.files import new_folder, write_json_atomic
+from skills.files import new_folder
 from skills.rl.qtable import choose_policy
 from skills.robot.mujoco import taught_robot
 from skills.teach_data import load_teach
 from skills.trees import NO_VERDICT, has_verdict, load_tree, motion_phases
-from skills.versions import versions
 
 
 @dataclass(frozen=True)
@@ -122,8 +120,5 @@ def run_insertion(
         str(run_dir),
         stops[0] if stops else "",
     )
-    write_json_atomic(run_dir / "summary.json", {**asdict(outcome), "versions": versions()})
-
-    plot_wrench(run_dir / "log.jsonl", run_dir / "wrench.png", cell)
-    plot_tree(root, run_dir / "tree.png")
+    finish_run_folder(run_dir, asdict(outcome), root, cell)
     return outcome

@@ -17,6 +17,8 @@ import numpy as np
 import py_trees
 from py_trees.common import Status
 
+from skills.apps.plots import plot_tree, plot_wrench
+from skills.files import write_json_atomic
 from skills.versions import versions
 
 TREE_PERIOD = 0.02  # [s] a tree is ticked every 20 ms of robot time (50 Hz)
@@ -73,6 +75,15 @@ def _jsonable(value):
     if isinstance(value, (np.floating, np.integer)):
         return value.item()
     return str(value)
+
+
+def finish_run_folder(run_dir: Path, summary: dict, root, cell) -> None:
+    """Write a run folder's ``summary.json`` (with the versions) and its two pictures: force
+    and moment over time (``wrench.png``), the tree with each node's final status
+    (``tree.png``)."""
+    write_json_atomic(Path(run_dir) / "summary.json", {**summary, "versions": versions()})
+    plot_wrench(Path(run_dir) / "log.jsonl", Path(run_dir) / "wrench.png", cell)
+    plot_tree(root, Path(run_dir) / "tree.png")
 
 
 def attempt_counts() -> tuple[int, int]:
