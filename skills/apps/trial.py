@@ -61,9 +61,11 @@ def start_trial(
         view: start at rest at this EE pose moved by an initial error (the paper's training
             and ablation start: the detailed view); None starts at the cell's home pose.
     """
-    board, board_offset = draw_board_pose(cell, rng) if moved else (None, NOT_MOVED)
+    board, board_offset = (
+        draw_board_pose(cell, rng) if moved else (cell.board.pose.matrix(), NOT_MOVED)
+    )
     offset = initial_offset(cell, rng) if view is not None else np.zeros(2)
-    robot.set_board_pose(board if board is not None else cell.board.pose.matrix())
+    robot.set_board_pose(board)
     robot.reseed(rng)
     robot.new_pick(rng)
     if view is None:

@@ -104,19 +104,18 @@ class Params(NamedTuple):
     joint_margin: float  # [rad] a joint this near either end stops a motion
 
 
-def law_params(controller, safety, dt: float, tau_limits) -> Params:
-    """Return the law's constants from a cell's ``controller`` and ``safety`` sections.
+def law_params(controller, safety, dt: float) -> Params:
+    """Return the law's constants on an FR3 from a cell's ``controller`` and ``safety``.
 
     Args:
         controller: the cell's ``controller:`` (its ``torque_rate_limit`` [Nm/s]).
         safety: the cell's ``safety:`` (force, workspace, speed, joint margin).
         dt: the control period [s].
-        tau_limits: (7,) joint torque limits [Nm].
     """
     box = safety.workspace
     return Params(
         float(dt),
-        np.asarray(tau_limits, float),
+        np.array(fr3.TORQUE_LIMITS, float),
         float(controller.torque_rate_limit),
         PRESS_SPEED,
         float(safety.max_force),
@@ -372,10 +371,11 @@ def command(params, state, t):
         _move_setpoint(state, t)
     elif mode == PRESS:
         _press_setpoint(params, state, t)
-    start = state.command[Slot.START_FORCE : Slot.START_SPEED + 1]
-    if mode != HOLD and breached(params, state, start):
-        _event(state, LIMIT, t, 0.0)  # hold still where the arm is, stiffness kept
-        state.T_sp[:, :] = T
+    if mode != HOLD:
+        start = state.command[Slot.START_FORCE : Slot.START_SPEED + 1]  # the limits' baselines
+        if breached(params, state, start):
+            _event(state, LIMIT, t, 0.0)  # hold still where the arm is, stiffness kept
+            state.T_sp[:, :] = T
     if state.command[Slot.CONTACT_SPEED] > 0.0:  # a move's cap (other commands start at 0)
         _contact_brake(state)
     error = np.zeros(6)

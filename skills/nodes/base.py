@@ -65,11 +65,10 @@ class SkillNode(BehaviourWithPorts):
             if kwargs.get(name) is None:
                 raise SkillsError(f"{self.name}: tree.setup() was not given '{name}'")
             setattr(self, name, kwargs[name])
-        for port in self.LIMITS:
-            client = self.blackboard_client
-            key = client.remappings.get(client.absolute_name(port), "")
-            if key.endswith(f"/{port}__const") or not key:  # a literal: known now, refuse now
-                self.param(port, None)
+        for (
+            port
+        ) in self.LIMITS:  # a literal is known now: refuse it now (a key is checked when read)
+            self.param(port, None)
 
     def param(self, port: str, fallback: Any = None) -> Any:
         """Return the port's value from the tree, else ``fallback`` (typically the cell's).

@@ -66,12 +66,13 @@ class ImpedanceCommands:
         code = int(s.ints[Int.EVENT])
         s.ints[Int.EVENT] = NO_EVENT
         limit = code == LIMIT
+        reason = limits.breach_reason(s.breach, float(s.event[0])) if limit else EVENT_REASONS[code]
         if limit:
-            self._stops.append(limits.breach_reason(s.breach, float(s.event[0])))
+            self._stops.append(reason)
         self._result = MotionResult(
             self._kind,
             MotionStatus.FAILED if limit else MotionStatus.SUCCEEDED,
-            limits.breach_reason(s.breach, float(s.event[0])) if limit else EVENT_REASONS[code],
+            reason,
             float(s.event[0] - self._command_t0),
             float(s.event[1]),
             s.event[2:].copy(),

@@ -67,7 +67,7 @@ CONTROL_PERIOD = 0.001  # [s] libfranka's 1 kHz
 
 def loop_params(cell: Cell) -> servo.Params:
     """The servo law's constants for a real arm (it senses and models itself)."""
-    return servo.law_params(cell.controller, cell.safety, CONTROL_PERIOD, fr3.TORQUE_LIMITS)
+    return servo.law_params(cell.controller, cell.safety, CONTROL_PERIOD)
 
 
 class FrankaRobot(ImpedanceCommands):

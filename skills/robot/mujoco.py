@@ -18,7 +18,7 @@ import mujoco
 import numpy as np
 
 from skills.cell import Cell
-from skills.control import fr3, servo
+from skills.control import servo
 from skills.control.chain import chain_from_pinocchio, new_terms
 from skills.control.model import ArmModel, Payload
 from skills.control.wrench import lowpass_gain, new_observer, reset_observer
@@ -95,7 +95,7 @@ class MujocoRobot(ImpedanceCommands):
         sensing = cell.uncertainty.wrench
         f = cell.faults
         self._params = loop.SimParams(
-            servo.law_params(cell.controller, cell.safety, self.dt, fr3.TORQUE_LIMITS),
+            servo.law_params(cell.controller, cell.safety, self.dt),
             chain_from_pinocchio(self.arm.model, self.arm.frame),
             float(sensing.observer_gain),
             float(lowpass_gain(sensing.filter_hz, self.dt)),
