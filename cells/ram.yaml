@@ -48,6 +48,14 @@ camera:
   depth_max: 3.0
   mount: {xyz: [0.065, 0.0, -0.09], rpy_deg: [0, -25, 0]}
 
+calibration:              # tools/calibrate.py: a ChArUco target beside the board
+  target:                 # printed at 100 % on A4 (OpenCV's CharucoBoard); measure the square
+    squares: [7, 5]
+    square: 0.030         # m
+    marker: 0.022         # m
+    dictionary: DICT_4X4_50
+  pose: {xyz: [0.55, 0.25, 0.05], rpy_deg: [0, 0, 0]}  # m, base frame, to a few cm: where it lies
+
 controller:
   translational_stiffness: 3000.0
   rotational_stiffness: 300.0

@@ -347,6 +347,41 @@ class Faults:
     )
 
 
+# ArUco dictionaries a printed ChArUco target may use (OpenCV's names)
+ARUCO_DICTIONARIES = tuple(
+    f"DICT_{bits}X{bits}_{n}" for bits in (4, 5, 6, 7) for n in (50, 100, 250, 1000)
+)
+
+
+@dataclass(frozen=True)
+class Target:
+    """A ChArUco calibration target (OpenCV's ``CharucoBoard``) as printed: measure the square
+    on the print, a printer scales."""
+
+    squares: tuple[int, int] = spec("chessboard squares along the target's x and y", "")
+    square: float = spec("side of a chessboard square, as printed", "m", gt=0, le=0.2)
+    marker: float = spec("side of an ArUco marker in a white square", "m", gt=0, le=0.2)
+    dictionary: str = spec("the markers' ArUco dictionary", choices=ARUCO_DICTIONARIES)
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Hand-eye calibration of the wrist camera (``tools/calibrate.py``): a ChArUco target fixed
+    in the cell, and roughly where it lies; the views are planned around it."""
+
+    target: Target = spec("the printed target")
+    pose: Pose = spec(
+        "the target's centre in the base frame, to a few centimetres and degrees (x along its "
+        "squares' x, z out of its face)"
+    )
+    distance: float = spec(
+        "camera to target centre in the views", "m", default=0.40, gt=0.1, le=1.0
+    )
+    tilt_deg: float = spec(
+        "the views' largest tilt off the target's normal", "deg", default=30.0, ge=10, le=45
+    )
+
+
 @dataclass(frozen=True)
 class Uncertainty:
     """Every source of uncertainty of the simulated cell (each drawn from a seeded rng)."""
@@ -380,6 +415,9 @@ class Cell:
     )
     faults: Faults = spec(
         "faults injected in simulation (optional; none by default)", default=Faults()
+    )
+    calibration: Calibration | None = spec(
+        "hand-eye calibration target (optional; tools/calibrate.py needs it)", default=None
     )
     path: str = field(default="", metadata={"internal": True})  # set by load_cell, not from YAML
 
@@ -540,10 +578,39 @@ def _check_relations(cell: Cell, src) -> None:
                 f"safety.joint_margin ({margin} rad), got {q}",
             )
     _check_detailed_view(cell, src)
+    _check_calibration(cell, src)
     _check_safety(cell, src)
     problem = jam_problem(cell)
     if problem:
         raise src.error("faults.jammed_part", problem)
+
+
+def _check_calibration(cell: Cell, src) -> None:
+    """The target must have squares to detect and markers that fit in them."""
+    calib = cell.calibration
+    if calib is None:
+        return
+    target = calib.target
+    if min(target.squares) < 3:
+        raise src.error(
+            "calibration.target.squares",
+            f"must be at least 3 squares each way (a corner needs squares on all sides), got "
+            f"{list(target.squares)}",
+        )
+    markers = target.squares[0] * target.squares[1] // 2
+    size = int(target.dictionary.rsplit("_", 1)[1])
+    if markers > size:
+        raise src.error(
+            "calibration.target.dictionary",
+            f"has {size} markers, the target's {target.squares[0]}x{target.squares[1]} squares "
+            f"need {markers}: choose a larger dictionary, got {target.dictionary}",
+        )
+    if target.marker >= target.square:
+        raise src.error(
+            "calibration.target.marker",
+            f"must be smaller than calibration.target.square ({target.square} m), got "
+            f"{target.marker}",
+        )
 
 
 def jam_problem(cell: Cell) -> str:

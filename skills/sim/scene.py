@@ -17,6 +17,7 @@ import numpy as np
 from skills.cell import Cell
 from skills.control import fr3
 from skills.transforms import pose_matrix
+from skills.vision import charuco
 
 TIMESTEP = 0.001  # [s] the controller's 1 kHz period, one physics step per tick
 
@@ -376,8 +377,33 @@ def _add_camera(spec: mujoco.MjSpec, hand, cell: Cell) -> None:
     body.explicitinertial = True
 
 
-def build_spec(cell: Cell, faults: bool = False) -> mujoco.MjSpec:
-    """Return the MjSpec of a cell (not yet compiled)."""
+HIDDEN_GROUP = 3  # geoms in this group are not drawn (mujoco.MjvOption's default hides 3-5)
+TARGET_THICKNESS = 0.003  # [m] a print on a 3 mm plate
+
+
+def _add_target(spec: mujoco.MjSpec, cell: Cell) -> None:
+    """The cell's ChArUco calibration target, printed on a plate at ``calibration.pose``."""
+    calib = cell.calibration
+    picture = charuco.image(calib.target)
+    tex = spec.add_texture(name="target_tex", type=mujoco.mjtTexture.mjTEXTURE_2D)
+    tex.height, tex.width, tex.nchannel = picture.shape[0], picture.shape[1], 3
+    tex.data = picture.tobytes()
+    mat = spec.add_material(name="target_mat")
+    mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "target_tex"
+    mat.texuniform = False
+    mat.texrepeat = [1, 1]
+    T = charuco.target_matrix(calib)
+    body = spec.worldbody.add_body(name="calibration_target", pos=T[:3, 3], quat=_quat(T[:3, :3]))
+    sx, sy = charuco.size(calib.target)
+    half = [sx / 2, sy / 2, TARGET_THICKNESS / 2]
+    _geom(
+        body, "target_plate", half, [0, 0, -half[2]], [1, 1, 1, 1], collide=0, material="target_mat"
+    )
+
+
+def build_spec(cell: Cell, faults: bool = False, calibration_target: bool = False) -> mujoco.MjSpec:
+    """Return the MjSpec of a cell (not yet compiled); ``calibration_target``: with the cell's
+    ChArUco target (its ``calibration:`` section) in the scene."""
     spec = mujoco.MjSpec()
     spec.modelname = cell.name
     spec.compiler.degree = False
@@ -406,13 +432,22 @@ def build_spec(cell: Cell, faults: bool = False) -> mujoco.MjSpec:
     _add_part(spec, hand, cell, faults)
     _add_camera(spec, hand, cell)
     _add_board(spec, cell, faults)
+    if calibration_target:
+        _add_target(spec, cell)
+        # The hand is calibrated empty (a part in it would hide the target): the part stays in
+        # the physics, too light to matter, but the cameras do not draw it.
+        for geom in spec.body("part").geoms:
+            geom.group = HIDDEN_GROUP
     return spec
 
 
-def build_model(cell: Cell, faults: bool = False) -> mujoco.MjModel:
+def build_model(
+    cell: Cell, faults: bool = False, calibration_target: bool = False
+) -> mujoco.MjModel:
     """Compile the cell's MuJoCo model; ``faults``: with the part and slot faults of the
-    cell's ``faults:`` (the wrong part, a jam)."""
-    return build_spec(cell, faults).compile()
+    cell's ``faults:`` (the wrong part, a jam); ``calibration_target``: with its ChArUco
+    target."""
+    return build_spec(cell, faults, calibration_target).compile()
 
 
 def hand_payload(model: mujoco.MjModel) -> tuple[float, np.ndarray]:

@@ -1,0 +1,471 @@
+"""Hand-eye calibration of the wrist camera on the simulated cell or a Franka: plan views of the
+cell's ChArUco target, visit them, find the target in each, solve AX = XB, and write the mount.
+
+The views spread the rotation axes (Tsai and Lenz's condition for a well-posed AX = XB): each
+tilts off the target's normal towards another azimuth and rolls about the optical axis, so
+the rotations between them turn about every axis. Each is checked before the arm moves: the
+arm reaches it inside the cell's workspace and joint margins, and the target lies in the part
+of the image the hand does not cover. A frame is taken only once the hand is still.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import yaml
+
+from skills.cell import Cell, load_cell
+from skills.control import fr3
+from skills.control.model import ArmModel
+from skills.errors import ConfigError, SkillsError
+from skills.files import write_atomic
+from skills.robot.interface import MotionStatus, Robot
+from skills.transforms import inverse, make_transform, matrix_rpy, pose_matrix, rotvec
+from skills.vision import charuco, handeye
+
+MIN_VIEWS = 12  # the issue's and the literature's floor for a well-conditioned AX = XB
+DEFAULT_VIEWS = 15
+# [px] a mount whose corners land further than this (RMS) from where it puts them is not
+# trusted: a ChArUco calibration on a sharp camera leaves 0.1-0.5 px; 1 px means something
+# moved (a loose camera, a target that slid) or the printed square is not the cell's.
+MAX_REPROJECTION_PX = 1.0
+# [deg] the views' relative rotations must turn about every axis by this much (the smallest
+# singular value of their rotation vectors, RMS): below it one direction of the mount's
+# translation is barely observed.
+MIN_ROTATION_SPREAD_DEG = 4.0
+VIEW_SPEED = 0.10  # [m/s] between views: at most the cell's planned speed
+# A frame is taken once the tool point has moved less than STILL_SPEED for STILL_TIME: at
+# 2 mm/s a 33 ms exposure (the D435's longest at 30 fps) smears the image by 0.07 mm, 0.1 px
+# at 0.35 m; the arm settles from a 0.1 m/s move in about 0.15 s at the cell's stiffness.
+STILL_SPEED = 0.002  # [m/s]
+STILL_TURN = 0.01  # [rad/s]
+STILL_TIME = 0.2  # [s]
+SETTLE_TIMEOUT = 3.0  # [s] a hand that never comes to rest is a fault
+TICK = 0.01  # [s] robot time between looks at the motion
+IMAGE_MARGIN_PX = 12  # [px] the target's corners stay this far inside the image
+# of the target's corners must fall in the image, clear of the hand: the detector needs only
+# the markers beside a corner, so a view that loses a column to the hand still gives a pose
+VISIBLE_SHARE = 0.75
+# [rad] a view's joint angles keep this far inside each joint's range: the arm's null space
+# is free under the Cartesian impedance law, so the joints it takes on the way may differ
+# from the inverse kinematics' by a few tenths of a radian
+JOINT_COMFORT = 0.3
+CANDIDATES = 64  # views tried by the planner to find the ones asked for
+
+
+class CalibrationError(SkillsError):
+    """The calibration could not be done, or its result cannot be trusted (the message says
+    what to do)."""
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """The outcome of a calibration."""
+
+    T_cam_ee: np.ndarray  # the mount found (camera optical frame in the EE frame)
+    method: str  # the solver kept
+    reprojection_px: float
+    spread_mm: float
+    spread_deg: float
+    views_planned: int
+    views_used: int
+    methods: dict  # every solver's residual: {name: (reprojection_px, spread_mm, spread_deg)}
+    K: np.ndarray  # the intrinsics found with it (focal lengths refined, principal point kept)
+    rotation_spread_deg: tuple[float, float]  # largest and smallest (handeye.rotation_spread)
+    robot_s: float  # robot time the calibration took
+
+    def mount_pose(self) -> dict:
+        """Return the mount as a cell's pose: {xyz [m], rpy_deg [deg]}."""
+        return pose_dict(self.T_cam_ee)
+
+
+def pose_dict(T: np.ndarray) -> dict:
+    """A pose as the cell files write it: xyz to 10 um, rpy_deg to a thousandth of a degree."""
+    return {
+        "xyz": [round(float(v), 5) + 0.0 for v in T[:3, 3]],
+        "rpy_deg": [round(float(v), 3) + 0.0 for v in matrix_rpy(T[:3, :3])],
+    }
+
+
+def pose_error(T_estimate: np.ndarray, T_truth: np.ndarray) -> tuple[float, float]:
+    """Return how far a pose is from the truth: translation [mm] and rotation [deg]."""
+    d = inverse(T_truth) @ T_estimate
+    return float(np.linalg.norm(d[:3, 3]) * 1000), float(
+        np.degrees(np.linalg.norm(rotvec(d[:3, :3])))
+    )
+
+
+# --- planning -------------------------------------------------------------------------------
+
+
+def tool_mask(depth: np.ndarray, distance: float) -> np.ndarray:
+    """Return the pixels the hand covers: nearer than half the target's distance, or with no
+    depth at all (a hand inside the camera's minimum range reads none), cleaned of isolated
+    dropouts."""
+    near = (depth <= 0) | (depth < 0.5 * distance)
+    kernel = np.ones((7, 7), np.uint8)
+    return cv2.morphologyEx(near.astype(np.uint8), cv2.MORPH_OPEN, kernel).astype(bool)
+
+
+def aim_pixel(mask: np.ndarray) -> tuple[float, float]:
+    """Return where in the image the views put the target's centre: the middle of the part of
+    the image the hand leaves free."""
+    free = np.argwhere(~mask)
+    if len(free) < mask.size * 0.25:
+        raise CalibrationError(
+            "the hand covers most of the camera's image (or the camera gives no depth): "
+            "calibrate with the hand empty and the camera's view clear"
+        )
+    v, u = free.mean(axis=0)
+    return float(u), float(v)
+
+
+def _turn(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The smallest rotation taking unit vector ``a`` onto unit vector ``b``."""
+    axis = np.cross(a, b)
+    angle = np.arctan2(np.linalg.norm(axis), float(np.dot(a, b)))
+    if np.linalg.norm(axis) < 1e-12:
+        return np.eye(3)
+    R, _ = cv2.Rodrigues(axis / np.linalg.norm(axis) * angle)
+    return R
+
+
+def _intrinsics(cell: Cell) -> np.ndarray:
+    cam = cell.camera
+    return np.array([[cam.fx, 0, cam.cx], [0, cam.fy, cam.cy], [0, 0, 1.0]])
+
+
+def down_camera(cell: Cell) -> np.ndarray:
+    """Return the camera's rotation in the target frame looking straight down on the target,
+    turned about its axis as the hand is at ``home_q`` (views about it keep the wrist near the
+    middle of its range)."""
+    T_target = charuco.target_matrix(cell.calibration)
+    T_home = ArmModel().pose(np.array(cell.home_q))
+    R_cam = T_target[:3, :3].T @ T_home[:3, :3] @ cell.camera.mount.matrix()[:3, :3]
+    return _turn(R_cam[:, 2], np.array([0.0, 0.0, -1.0])) @ R_cam
+
+
+def camera_view(
+    cell: Cell, view_dir: np.ndarray, roll: float, aim: tuple[float, float], scale: float = 1.0
+) -> np.ndarray:
+    """Return a camera pose in the target frame: at ``view_dir`` (unit, target frame) from the
+    target's centre, the straight-down view tilted onto it and rolled by ``roll`` [rad] about
+    the optical axis, the centre on the ``aim`` pixel at ``calibration.distance`` along the
+    axis."""
+    ray = np.linalg.solve(_intrinsics(cell), [aim[0], aim[1], 1.0])
+    R = _turn(np.array([0.0, 0.0, -1.0]), -view_dir) @ down_camera(cell)
+    c, s = np.cos(roll), np.sin(roll)
+    R = R @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    R = R @ _turn(ray / np.linalg.norm(ray), np.array([0.0, 0.0, 1.0]))  # the aimed ray on it
+    # the centre lies along the aimed ray, at the planned distance along the optical axis
+    distance = cell.calibration.distance * scale
+    return make_transform(R, view_dir * distance * np.linalg.norm(ray))
+
+
+def candidate_views(cell: Cell, aim: tuple[float, float], count: int = CANDIDATES) -> list:
+    """Return camera poses in the target frame: tilts from a third to all of
+    ``calibration.tilt_deg`` towards azimuths a golden angle apart, rolls of 10-25 deg
+    alternating in sign, distances 0.8-1.2 times ``calibration.distance``, each with the
+    target's centre at the ``aim`` pixel (low-discrepancy sequences: no two views alike)."""
+    tilt = np.radians(cell.calibration.tilt_deg)
+    golden = np.pi * (3 - np.sqrt(5))
+    views = []
+    for k in range(count):
+        theta = tilt * (1 / 3 + (2 / 3) * ((k * 0.618034) % 1.0))
+        phi = k * golden
+        roll = np.radians(10.0 + 15.0 * ((k * 0.414214) % 1.0)) * (1 if k % 2 else -1)
+        view_dir = np.array(
+            [np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)]
+        )
+        # nearer and further by up to a fifth: the arm's own travel along the optical axis
+        # then fixes the focal length, which tilts alone leave loosely tied to the distance
+        scale = 0.8 + 0.4 * ((k * 0.754878) % 1.0)
+        views.append(camera_view(cell, view_dir, roll, aim, scale))
+    return views
+
+
+def _visible(cell: Cell, T_cam_in_target: np.ndarray, mask: np.ndarray) -> bool:
+    cam = cell.camera
+    K = _intrinsics(cell)
+    T_target_in_cam = inverse(T_cam_in_target)
+    uv = charuco.project(K, T_target_in_cam, charuco.corners_in_target(cell.calibration.target))
+    outline = charuco.project(K, T_target_in_cam, charuco.outline(cell.calibration.target))
+    if not np.isfinite(outline).all():  # the target partly behind the camera
+        return False
+    m = IMAGE_MARGIN_PX
+    inside = (
+        np.isfinite(uv).all(axis=1)
+        & (uv[:, 0] >= m)
+        & (uv[:, 0] < cam.width - m)
+        & (uv[:, 1] >= m)
+        & (uv[:, 1] < cam.height - m)
+    )
+    pixels = np.rint(uv[inside]).astype(int)
+    clear = ~mask[pixels[:, 1], pixels[:, 0]]
+    return bool(clear.sum() >= VISIBLE_SHARE * len(uv))
+
+
+def plan_views(
+    cell: Cell, arm: ArmModel, aim: tuple[float, float], mask: np.ndarray, count: int, q0
+) -> list[np.ndarray]:
+    """Return up to ``count`` EE poses in the base frame from which the target is seen whole
+    and clear of the hand, that the arm reaches inside the cell's workspace and joint margins,
+    ordered around the target (short moves between them)."""
+    T_target = charuco.target_matrix(cell.calibration)
+    T_ee_cam = inverse(cell.camera.mount.matrix())
+    box = cell.safety.workspace
+    margin = cell.safety.joint_margin
+    chosen = []
+    for T_cam_t in candidate_views(cell, aim):
+        if len(chosen) == count:
+            break
+        if not _visible(cell, T_cam_t, mask):
+            continue
+        T_ee = T_target @ T_cam_t @ T_ee_cam
+        p = T_ee[:3, 3]
+        if np.any(p < box.low) or np.any(p > box.high):
+            continue
+        try:
+            q = arm.inverse_kinematics(T_ee, np.asarray(q0, float))
+        except ValueError:
+            continue
+        lo, hi = fr3.JOINT_RANGES
+        if np.any(q < lo + margin + JOINT_COMFORT) or np.any(q > hi - margin - JOINT_COMFORT):
+            continue
+        chosen.append(T_ee)
+    # around the target by azimuth: each move turns the hand a little
+    centre = T_target[:3, 3]
+    angle = [np.arctan2(*(T[:2, 3] - centre[:2])[::-1]) for T in chosen]
+    return [chosen[i] for i in np.argsort(angle)]
+
+
+def look_pose(cell: Cell) -> np.ndarray:
+    """Return the EE pose with the camera straight above the target's centre at the planned
+    distance (its optical axis down the target's normal)."""
+    cam = cell.camera
+    T_cam = camera_view(cell, np.array([0.0, 0.0, 1.0]), 0.0, (cam.cx, cam.cy))
+    return charuco.target_matrix(cell.calibration) @ T_cam @ inverse(cam.mount.matrix())
+
+
+# --- running --------------------------------------------------------------------------------
+
+
+def _go(robot: Robot, T_ee: np.ndarray, what: str) -> None:
+    """Move to a pose and wait until the hand is still (raises with the reason otherwise)."""
+    robot.move_to(T_ee, speed=min(VIEW_SPEED, robot.cell.controller.max_velocity[0]))
+    while robot.motion().status is MotionStatus.RUNNING:
+        robot.advance(TICK)
+    result = robot.motion()
+    if result.status is not MotionStatus.SUCCEEDED:
+        raise CalibrationError(f"the move to {what} stopped: {result.reason}; the arm holds")
+    still_since, start = None, robot.state().time
+    while True:
+        state = robot.state()
+        speed = np.linalg.norm(state.twist_ee_in_base[:3])
+        turn = np.linalg.norm(state.twist_ee_in_base[3:])
+        if speed < STILL_SPEED and turn < STILL_TURN:
+            still_since = state.time if still_since is None else still_since
+            if state.time - still_since >= STILL_TIME:
+                return
+        else:
+            still_since = None
+        if state.time - start > SETTLE_TIMEOUT:
+            raise CalibrationError(
+                f"the hand did not come to rest at {what} within {SETTLE_TIMEOUT:.0f} s "
+                f"(still moving at {speed * 1000:.1f} mm/s); the arm holds"
+            )
+        robot.advance(TICK)
+
+
+def calibrate(
+    robot: Robot, cell: Cell, views: int = DEFAULT_VIEWS, progress: Callable[[str], None] = print
+) -> Calibration:
+    """Calibrate the wrist camera's mount on ``robot`` from views of the cell's target.
+
+    Raises:
+        CalibrationError: no target section, too few views reachable or with the target found,
+            a degenerate set, or a residual too large to trust (the message says what to do).
+    """
+    if cell.calibration is None:
+        raise CalibrationError(
+            f"{cell.path}: the cell has no calibration: section; add the target's geometry and "
+            "where it lies (docs/setting-up.md)"
+        )
+    if views < MIN_VIEWS:
+        raise CalibrationError(f"at least {MIN_VIEWS} views are needed, asked for {views}")
+    target = cell.calibration.target
+    t0 = robot.state().time
+    progress("looking at the target from above, to see where the hand is in the image")
+    _go(robot, look_pose(cell), "the view above the target")
+    first = robot.capture()
+    mask = tool_mask(first.depth, cell.calibration.distance)
+    aim = aim_pixel(mask)
+    arm = ArmModel()
+    planned = plan_views(cell, arm, aim, mask, views, robot.state().q)
+    if len(planned) < views:
+        raise CalibrationError(
+            f"only {len(planned)} of the {views} views asked for are reachable inside "
+            f"safety.workspace with the target clear of the hand: move the target "
+            f"(calibration.pose) nearer the middle of the arm's reach, or change "
+            f"calibration.distance ({cell.calibration.distance} m) or calibration.tilt_deg"
+        )
+    poses, detections, frames_seen = [], [], 0
+    for i, T_ee in enumerate(planned):
+        _go(robot, T_ee, f"view {i + 1}")
+        frame = robot.capture()
+        found = charuco.detect(target, frame.rgb)
+        frames_seen += 1
+        corners = 0 if found is None else len(found.ids)
+        progress(f"view {i + 1}/{len(planned)}: {corners} corners")
+        if found is not None:
+            poses.append(frame.pose_ee_in_base.copy())
+            detections.append(found)
+    robot.hold()
+    if not detections:
+        raise CalibrationError(
+            f"no target in view: the ChArUco target ({target.squares[0]}x{target.squares[1]}, "
+            f"{target.dictionary}) was found in none of the {frames_seen} views; check it lies "
+            f"at calibration.pose, face up, lit, and printed with the cell's dictionary"
+        )
+    if len(detections) < MIN_VIEWS:
+        raise CalibrationError(
+            f"too few detections: the target was found in {len(detections)} of "
+            f"{frames_seen} views (at least {MIN_VIEWS} with {charuco.MIN_CORNERS} corners "
+            "each); check the lighting and that nothing covers it"
+        )
+    return solve(cell, poses, detections, len(planned), robot.state().time - t0)
+
+
+def solve(
+    cell: Cell, poses: list, detections: list, planned: int, robot_s: float = 0.0
+) -> Calibration:
+    """Solve for the mount from the views found (the arm's EE poses and the target's corners).
+
+    Raises:
+        CalibrationError: a degenerate set of views, or a residual too large to trust.
+    """
+    largest, smallest = handeye.rotation_spread(poses)
+    if smallest < MIN_ROTATION_SPREAD_DEG:
+        raise CalibrationError(
+            f"degenerate views: their rotations turn about one axis only (spread {largest:.1f} "
+            f"and {smallest:.1f} deg, at least {MIN_ROTATION_SPREAD_DEG} needed about every "
+            "axis); the views must tilt in different directions and roll about the optical axis"
+        )
+    # The principal point stays the camera's own (its factory calibration): free, it trades
+    # off against the mount's rotation and the views cannot tell them apart. The focal
+    # lengths are refined with the mount (handeye.refine).
+    K = _intrinsics(cell)
+    seen = [charuco.target_pose(d, K).T_target_in_cam for d in detections]
+    solutions = handeye.solve_all(poses, seen, detections, K)
+    if not solutions:
+        raise CalibrationError("no hand-eye method found a mount from these views")
+    best, K = handeye.refine(solutions[0], poses, seen, detections, K)
+    methods = {s.method: tuple(round(v, 4) for v in s.residual) for s in solutions}
+    methods[best.method] = tuple(round(v, 4) for v in best.residual)
+    result = Calibration(
+        best.T_cam_ee,
+        best.method,
+        best.residual.reprojection_px,
+        best.residual.spread_mm,
+        best.residual.spread_deg,
+        planned,
+        len(detections),
+        methods,
+        K,
+        (largest, smallest),
+        robot_s,
+    )
+    if result.reprojection_px > MAX_REPROJECTION_PX:
+        raise CalibrationError(
+            f"the calibration's residual is too large to trust: the target's corners land "
+            f"{result.reprojection_px:.2f} px (RMS) from where the mount puts them, at most "
+            f"{MAX_REPROJECTION_PX} px; check that the camera and the target are fixed firmly "
+            "and that calibration.target.square is the printed size; nothing written"
+        )
+    return result
+
+
+# --- the cell file --------------------------------------------------------------------------
+
+
+def _node(root: yaml.Node, path: str, where: Path) -> yaml.Node:
+    node = root
+    for key in path.split("."):
+        if not isinstance(node, yaml.MappingNode):
+            raise ConfigError(f"{where}: {path} is not a mapping of keys; cannot update it")
+        for k, v in node.value:
+            if isinstance(k, yaml.ScalarNode) and k.value == key:
+                node = v
+                break
+        else:
+            raise ConfigError(f"{where}: no {path} to update")
+    return node
+
+
+def _flow(values) -> str:
+    return "[" + ", ".join(repr(float(v)) for v in values) + "]"
+
+
+def write_mount(path: Path, T_cam_ee: np.ndarray) -> str:
+    """Write a mount into a cell file: only the text of ``camera.mount.xyz`` and
+    ``camera.mount.rpy_deg`` changes, every other byte (comments and all) stays. The file is
+    checked as a cell before it replaces the old one (whole or not at all).
+
+    Returns the new file's text.
+
+    Raises:
+        ConfigError: the file is not a cell, or the new mount makes it invalid.
+    """
+    path = Path(path)
+    text = path.read_bytes().decode("utf-8")
+    root = yaml.compose(text)
+    pose = pose_dict(T_cam_ee)
+    spans = []
+    for key in ("xyz", "rpy_deg"):
+        node = _node(root, f"camera.mount.{key}", path)
+        spans.append((node.start_mark.index, node.end_mark.index, _flow(pose[key])))
+    for start, end, new in sorted(spans, reverse=True):
+        text = text[:start] + new + text[end:]
+    check = path.with_name(f".{path.name}.calibrated")
+    try:
+        write_atomic(check, text)
+        load_cell(check)  # a cell still, with the new mount
+    finally:
+        check.unlink(missing_ok=True)
+    write_atomic(path, text)
+    return text
+
+
+# --- the simulated cell ---------------------------------------------------------------------
+
+
+def mount_offset(mm: float, deg: float, seed: int) -> np.ndarray:
+    """A mount error of exactly ``mm`` [mm] and ``deg`` [deg], in directions drawn from ``seed``
+    (the true mount is the cell's times this)."""
+    rng = np.random.default_rng([seed, 4242])
+    t, w = rng.normal(size=3), rng.normal(size=3)
+    t *= mm / 1000 / np.linalg.norm(t)
+    w *= np.radians(deg) / np.linalg.norm(w)
+    R, _ = cv2.Rodrigues(w)
+    return make_transform(R, t)
+
+
+def sim_robot(cell: Cell, seed: int, true_mount_offset: tuple[float, float] | None = None):
+    """Return simulated robot ``seed`` in the cell with its calibration target, the true mount
+    off the cell's by that robot's drawn calibration error or by ``true_mount_offset`` (mm,
+    deg), and that true mount (the simulator's truth, for scoring)."""
+    from skills.robot.mujoco import MujocoRobot  # MuJoCo only for the simulated cell
+    from skills.sim import uncertainty
+    from skills.sim.scene import build_model
+
+    hidden = uncertainty.robot(cell, seed)
+    if true_mount_offset is not None:
+        hidden = dataclasses.replace(hidden, T_mount_error=mount_offset(*true_mount_offset, seed))
+    model = build_model(cell, calibration_target=True)
+    robot = MujocoRobot(cell, np.random.default_rng(seed), model=model, hidden=hidden)
+    return robot, cell.camera.mount.matrix() @ hidden.T_mount_error
