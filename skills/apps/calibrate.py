@@ -25,7 +25,7 @@ from skills.control.model import ArmModel
 from skills.errors import ConfigError, SkillsError
 from skills.files import write_atomic
 from skills.robot.interface import MotionStatus, Robot
-from skills.transforms import inverse, make_transform, matrix_rpy, pose_matrix, rotvec
+from skills.transforms import inverse, make_transform, matrix_rpy, rotvec
 from skills.vision import charuco, handeye
 
 MIN_VIEWS = 12  # the issue's and the literature's floor for a well-conditioned AX = XB
@@ -61,6 +61,10 @@ CANDIDATES = 64  # views tried by the planner to find the ones asked for
 class CalibrationError(SkillsError):
     """The calibration could not be done, or its result cannot be trusted (the message says
     what to do)."""
+
+
+class MotionStoppedError(CalibrationError):
+    """A move between views was stopped by a safety limit or a fault (the arm holds)."""
 
 
 @dataclass(frozen=True)
@@ -262,7 +266,7 @@ def _go(robot: Robot, T_ee: np.ndarray, what: str) -> None:
         robot.advance(TICK)
     result = robot.motion()
     if result.status is not MotionStatus.SUCCEEDED:
-        raise CalibrationError(f"the move to {what} stopped: {result.reason}; the arm holds")
+        raise MotionStoppedError(f"the move to {what} stopped: {result.reason}; the arm holds")
     still_since, start = None, robot.state().time
     while True:
         state = robot.state()
@@ -300,8 +304,21 @@ def calibrate(
         raise CalibrationError(f"at least {MIN_VIEWS} views are needed, asked for {views}")
     target = cell.calibration.target
     t0 = robot.state().time
+    look = look_pose(cell)
+    box = cell.safety.workspace
+    try:
+        if np.any(look[:3, 3] < box.low) or np.any(look[:3, 3] > box.high):
+            raise ValueError("outside the workspace")
+        ArmModel().inverse_kinematics(look, np.array(cell.home_q))
+    except ValueError as exc:
+        raise CalibrationError(
+            f"the target at calibration.pose {list(cell.calibration.pose.xyz)} m is out of "
+            f"reach: the view {cell.calibration.distance} m above it is {exc} "
+            f"(tool point at {np.round(look[:3, 3], 3).tolist()} m); place the target where "
+            "the arm works, and give its pose"
+        ) from None
     progress("looking at the target from above, to see where the hand is in the image")
-    _go(robot, look_pose(cell), "the view above the target")
+    _go(robot, look, "the view above the target")
     first = robot.capture()
     mask = tool_mask(first.depth, cell.calibration.distance)
     aim = aim_pixel(mask)
@@ -390,6 +407,61 @@ def solve(
     return result
 
 
+def report(cell: Cell, result: Calibration, truth: np.ndarray | None, written: bool) -> dict:
+    """Return the outcome as the tool's JSON: the mount, its residuals, every method's, and
+    (against a simulator's truth; null on a real camera) its error."""
+    error_mm = error_deg = None
+    if truth is not None:
+        error_mm, error_deg = (round(v, 4) for v in pose_error(result.T_cam_ee, truth))
+    return {
+        "cell": cell.path,
+        "mount": result.mount_pose(),
+        "mount_error_mm": error_mm,
+        "mount_error_deg": error_deg,
+        "reprojection_px": round(result.reprojection_px, 4),
+        "spread_mm": round(result.spread_mm, 4),
+        "spread_deg": round(result.spread_deg, 4),
+        "poses_used": result.views_used,
+        "poses_planned": result.views_planned,
+        "method": result.method,
+        "methods": {
+            name: dict(zip(("reprojection_px", "spread_mm", "spread_deg"), values, strict=True))
+            for name, values in result.methods.items()
+        },
+        "focal_px": [round(float(result.K[0, 0]), 2), round(float(result.K[1, 1]), 2)],
+        "rotation_spread_deg": [round(v, 2) for v in result.rotation_spread_deg],
+        "robot_s": round(result.robot_s, 1),
+        "written": written,
+    }
+
+
+def summary(report: dict) -> list[str]:
+    """Return the outcome for people, a few lines."""
+    m = report["mount"]
+    lines = [
+        f"{'method':<22} {'reprojection px':>16} {'target spread mm':>17} {'deg':>6}",
+        *(
+            f"{name:<22} {v['reprojection_px']:>16.3f} {v['spread_mm']:>17.3f} "
+            f"{v['spread_deg']:>6.3f}"
+            for name, v in report["methods"].items()
+        ),
+        f"kept: {report['method']}, from {report['poses_used']} of {report['poses_planned']} "
+        f"views ({report['robot_s']} s on the arm)",
+        f"camera.mount: {{xyz: {m['xyz']}, rpy_deg: {m['rpy_deg']}}}",
+    ]
+    if report["mount_error_mm"] is not None:
+        lines.append(
+            f"against the simulator's true mount: {report['mount_error_mm']:.3f} mm, "
+            f"{report['mount_error_deg']:.3f} deg"
+        )
+    focal = report["focal_px"]
+    lines.append(f"focal lengths the views agree on: fx {focal[0]} px, fy {focal[1]} px")
+    lines.append(
+        f"written to {report['cell']}" if report["written"] else "not written (--write does it)"
+    )
+    return lines
+
+
 # --- the cell file --------------------------------------------------------------------------
 
 
@@ -407,13 +479,9 @@ def _node(root: yaml.Node, path: str, where: Path) -> yaml.Node:
     return node
 
 
-def _flow(values) -> str:
-    return "[" + ", ".join(repr(float(v)) for v in values) + "]"
-
-
 def write_mount(path: Path, T_cam_ee: np.ndarray) -> str:
-    """Write a mount into a cell file: only the text of ``camera.mount.xyz`` and
-    ``camera.mount.rpy_deg`` changes, every other byte (comments and all) stays. The file is
+    """Write a mount into a cell file: only the six numbers of ``camera.mount.xyz`` and
+    ``camera.mount.rpy_deg`` change, every other byte (comments and layout) stays. The file is
     checked as a cell before it replaces the old one (whole or not at all).
 
     Returns the new file's text.
@@ -428,7 +496,14 @@ def write_mount(path: Path, T_cam_ee: np.ndarray) -> str:
     spans = []
     for key in ("xyz", "rpy_deg"):
         node = _node(root, f"camera.mount.{key}", path)
-        spans.append((node.start_mark.index, node.end_mark.index, _flow(pose[key])))
+        items = node.value if isinstance(node, yaml.SequenceNode) else []
+        if len(items) != 3 or not all(isinstance(i, yaml.ScalarNode) for i in items):
+            raise ConfigError(f"{path}: camera.mount.{key} is not a list of 3 numbers")
+        # each number in place: the list's layout, its comments and the rest stay as they are
+        spans += [
+            (item.start_mark.index, item.end_mark.index, repr(float(value)))
+            for item, value in zip(items, pose[key], strict=True)
+        ]
     for start, end, new in sorted(spans, reverse=True):
         text = text[:start] + new + text[end:]
     check = path.with_name(f".{path.name}.calibrated")

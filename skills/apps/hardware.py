@@ -43,9 +43,10 @@ class HardwareResult:
     fault: str = ""  # the first safety limit or fault that stopped a motion ("" if none)
 
 
-def open_camera(cell: Cell, camera: str):
+def open_camera(cell: Cell, camera: str, calibration_target: bool = False):
     """Return the named camera: ``realsense`` (on the wrist), ``scene`` (the simulated cell
-    rendered from the arm's pose, for franky-sim) or ``none`` (None)."""
+    rendered from the arm's pose, for franky-sim; ``calibration_target``: with the cell's
+    ChArUco target) or ``none`` (None)."""
     if camera == "realsense":
         from skills.robot.realsense import RealSenseCamera  # needs the realsense extra
 
@@ -54,14 +55,14 @@ def open_camera(cell: Cell, camera: str):
         # renders the MuJoCo cell: a run on a real arm with a real camera never imports MuJoCo
         from skills.robot.scene_camera import SceneCamera
 
-        return SceneCamera(cell)
+        return SceneCamera(cell, calibration_target=calibration_target)
     return None
 
 
 @contextlib.contextmanager
-def franka_with_camera(cell: Cell, host: str, camera: str):
+def franka_with_camera(cell: Cell, host: str, camera: str, calibration_target: bool = False):
     """Open the camera, then the Franka with it; close both on leaving, or if either fails."""
-    eye = open_camera(cell, camera)
+    eye = open_camera(cell, camera, calibration_target)
     try:
         robot = FrankaRobot(cell, host, camera=eye)
     except BaseException:

@@ -15,6 +15,7 @@ from skills.apps.cli import guarded
 
 COMMANDS = {
     "run": "run a skill tree on the simulated cell or a Franka",
+    "calibrate": "calibrate the wrist camera's mount from views of a ChArUco target",
     "teach": "teach a part: both views, g_x_d, a picture of the features",
     "train": "train the residual Q-table in simulation",
     "evaluate": "the paper's studies (ablation, comparison)",

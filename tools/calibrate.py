@@ -1,0 +1,14 @@
+"""Calibrate the wrist camera: tools/calibrate.py --cell cells/ram.yaml [--write] (see --help)."""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a clone, uninstalled
+
+from skills.apps.cli import guarded  # noqa: E402
+from skills.apps.commands.calibrate import main  # noqa: E402
+
+__all__ = ["main"]
+
+if __name__ == "__main__":
+    raise SystemExit(guarded(main))
