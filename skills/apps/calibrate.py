@@ -11,6 +11,7 @@ of the image the hand does not cover. A frame is taken only once the hand is sti
 from __future__ import annotations
 
 import dataclasses
+import datetime
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,7 +24,7 @@ from skills.cell import Cell, load_cell
 from skills.control import fr3
 from skills.control.model import ArmModel
 from skills.errors import ConfigError, SkillsError
-from skills.files import write_atomic
+from skills.files import new_folder, write_atomic, write_json_atomic
 from skills.robot.interface import MotionStatus, Robot
 from skills.transforms import inverse, make_transform, matrix_rpy, rotvec
 from skills.vision import charuco, handeye
@@ -82,6 +83,8 @@ class Calibration:
     K: np.ndarray  # the intrinsics found with it (focal lengths refined, principal point kept)
     rotation_spread_deg: tuple[float, float]  # largest and smallest (handeye.rotation_spread)
     robot_s: float  # robot time the calibration took
+    T_target_in_base: np.ndarray = dataclasses.field(default_factory=lambda: np.eye(4))
+    views: tuple = ()  # (image, EE pose, detection) of every view the target was found in
 
     def mount_pose(self) -> dict:
         """Return the mount as a cell's pose: {xyz [m], rpy_deg [deg]}."""
@@ -331,7 +334,7 @@ def calibrate(
             f"(calibration.pose) nearer the middle of the arm's reach, or change "
             f"calibration.distance ({cell.calibration.distance} m) or calibration.tilt_deg"
         )
-    poses, detections, frames_seen = [], [], 0
+    poses, detections, images, frames_seen = [], [], [], 0
     for i, T_ee in enumerate(planned):
         _go(robot, T_ee, f"view {i + 1}")
         frame = robot.capture()
@@ -342,6 +345,7 @@ def calibrate(
         if found is not None:
             poses.append(frame.pose_ee_in_base.copy())
             detections.append(found)
+            images.append(cv2.resize(frame.rgb, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA))
     robot.hold()
     if not detections:
         raise CalibrationError(
@@ -355,7 +359,8 @@ def calibrate(
             f"{frames_seen} views (at least {MIN_VIEWS} with {charuco.MIN_CORNERS} corners "
             "each); check the lighting and that nothing covers it"
         )
-    return solve(cell, poses, detections, len(planned), robot.state().time - t0)
+    result = solve(cell, poses, detections, len(planned), robot.state().time - t0)
+    return dataclasses.replace(result, views=tuple(zip(images, poses, detections, strict=True)))
 
 
 def solve(
@@ -396,6 +401,7 @@ def solve(
         K,
         (largest, smallest),
         robot_s,
+        best.T_target_in_base,
     )
     if result.reprojection_px > MAX_REPROJECTION_PX:
         raise CalibrationError(
@@ -460,6 +466,48 @@ def summary(report: dict) -> list[str]:
         f"written to {report['cell']}" if report["written"] else "not written (--write does it)"
     )
     return lines
+
+
+def picture(result: Calibration) -> bytes:
+    """Return a PNG of every view: the corners found (green) and where the mount puts them
+    (red), with each view's reprojection error."""
+    tiles = []
+    for i, (small, T_ee, found) in enumerate(result.views):
+        tile = np.ascontiguousarray(small.copy())
+        predicted = inverse(T_ee @ result.T_cam_ee) @ result.T_target_in_base
+        uv = charuco.project(result.K, predicted, found.object_points)
+        error = float(np.sqrt(np.mean(np.sum((uv - found.image_points) ** 2, axis=1))))
+        for (u0, v0), (u1, v1) in zip(found.image_points / 2, uv / 2, strict=True):
+            cv2.circle(tile, (int(round(u0)), int(round(v0))), 4, (0, 200, 0), 1, cv2.LINE_AA)
+            if np.isfinite(u1) and np.isfinite(v1):
+                cv2.drawMarker(
+                    tile, (int(round(u1)), int(round(v1))), (230, 0, 0), cv2.MARKER_CROSS, 6
+                )
+        text = f"view {i + 1}: {len(found.ids)} corners, {error:.2f} px"
+        cv2.rectangle(tile, (0, 0), (tile.shape[1], 24), (30, 30, 30), -1)
+        cv2.putText(
+            tile, text, (6, 17), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA
+        )
+        tiles.append(tile)
+    if not tiles:
+        raise ValueError("no views to draw")
+    columns = 5
+    blank = np.zeros_like(tiles[0])
+    tiles += [blank] * (-len(tiles) % columns)
+    rows = [np.concatenate(tiles[r : r + columns], axis=1) for r in range(0, len(tiles), columns)]
+    ok, png = cv2.imencode(".png", np.concatenate(rows, axis=0)[..., ::-1])
+    if not ok:
+        raise RuntimeError("could not encode the calibration picture")
+    return png.tobytes()
+
+
+def save(runs: Path, report: dict, result: Calibration) -> Path:
+    """Write ``calibration.json`` and ``calibration.png`` into a new folder of ``runs``."""
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    folder = new_folder(Path(runs), f"calibrate-{stamp}")
+    write_json_atomic(folder / "calibration.json", report)
+    write_atomic(folder / "calibration.png", picture(result))
+    return folder
 
 
 # --- the cell file --------------------------------------------------------------------------

@@ -42,6 +42,9 @@ def _args(argv, prog):
     parser.add_argument("--write", action="store_true", help="write the mount into the cell file")
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     parser.add_argument(
+        "--runs", type=Path, default=Path("runs"), help="where the calibration's folder goes"
+    )
+    parser.add_argument(
         "--seed", type=non_negative_int, default=0, help="sim: which simulated robot"
     )
     parser.add_argument(
@@ -113,8 +116,11 @@ def main(argv=None, prog: str | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return BAD_INPUT
     report = cal.report(cell, result, truth, written=args.write)
+    folder = cal.save(args.runs, report, result)
+    report["run_dir"] = str(folder)
     for line in cal.summary(report):
         say(line)
+    say(f"saved: {folder} (picture: {folder / 'calibration.png'})")
     if args.json:
         print(json.dumps(report))
     return 0
