@@ -268,6 +268,7 @@ def test_the_tool_calibrates_a_mount_5_mm_and_2_deg_off_and_writes_it(tmp_path, 
     path = _copy_cell(tmp_path)
     before = path.read_text()
     argv = ["--cell", str(path), "--true-mount-offset", "5", "2", "--write", "--json"]
+    argv += ["--runs", str(tmp_path / "runs")]
     code, out, err = _run(argv, capsys)
     assert code == 0, err
     report = json.loads(out)  # one JSON object, the human lines on stderr
@@ -278,6 +279,11 @@ def test_the_tool_calibrates_a_mount_5_mm_and_2_deg_off_and_writes_it(tmp_path, 
     assert report["poses_used"] >= cal.MIN_VIEWS
     assert set(report["methods"]) >= set(handeye.METHODS)
     assert "view 15/15" in err and "against the simulator's true mount" in err
+    folder = Path(report["run_dir"])
+    assert folder.parent == tmp_path / "runs"
+    assert json.loads((folder / "calibration.json").read_text())["mount"] == report["mount"]
+    picture = cv2.imread(str(folder / "calibration.png"))
+    assert picture.shape == (3 * 240, 5 * 320, 3)  # 15 views, 5 a row
     written = load_cell(path).camera.mount
     assert [list(written.xyz), list(written.rpy_deg)] == [
         report["mount"]["xyz"],
@@ -353,6 +359,7 @@ def test_the_tool_calibrates_through_the_franka_backend_on_franky_sim(tmp_path, 
     path = _copy_cell(tmp_path)
     with FrankySim() as server:
         argv = ["--cell", str(path), "--robot", "franka", "--host", server.host]
+        argv += ["--runs", str(tmp_path / "runs")]
         code, out, err = _run([*argv, "--camera", "scene", "--poses", "12", "--json"], capsys)
     assert code == 0, err
     report = json.loads(out)
