@@ -276,6 +276,7 @@ JUNK_CELL = settings(max_examples=15, deadline=None, derandomize=True, database=
 CELL_TOOLS = [
     ("run", ["trees/insert.yaml", "--cell"]),
     ("teach", ["--cell"]),
+    ("calibrate", ["--cell"]),
     ("train", ["--episodes", "1", "--cell"]),
     ("evaluate", ["--study", "ablation", "--trials", "1", "--cell"]),
     ("bench", ["robot", "--cell"]),
@@ -315,6 +316,8 @@ def test_every_tool_answers_a_junk_cell_file_with_one_line_and_exit_2(content):
         ("run", ["trees/insert.yaml", "--seed", "-1"], "must be >= 0"),
         ("run", ["trees/insert.yaml", "--bogus"], "unrecognized arguments: --bogus"),
         ("teach", ["--cell", "cells/ram.yaml"], "pass --force to replace it"),
+        ("calibrate", ["--cell", "cells/none.yaml"], "cells/none.yaml: no such file"),
+        ("calibrate", ["--cell", "cells/ram.yaml", "--poses", "11"], "at least 12"),
         ("train", ["--cell", "cells/ram.yaml", "--episodes", "0"], "episodes"),
         ("evaluate", ["--study", "nope"], "invalid choice: 'nope'"),
         ("bench", ["soak", "--trials", "0"], "must be >= 1"),
