@@ -2,6 +2,10 @@
 
 ``load_cell("cells/ram.yaml")`` returns a frozen :class:`Cell`. Every key, its unit and its
 allowed range is declared here once; ``docs/cell-reference.md`` is generated from this module.
+A real cell's file may leave out what only the simulator uses: the uncertainty model and the
+board's randomisation have defaults, and the simulator asks for the board's pose and texture
+itself (:func:`require_simulation`). The taught views may come from teach data instead
+(:func:`taught_view`).
 Frames: the robot base (``base``), the board (top surface centre), the slot (origin at the
 centre of the slot opening, z out of the slot, x along its length) and the end effector
 (``ee``, Franka's tool point, z along the insertion direction).
@@ -18,8 +22,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from skills.config import parse, spec
+from skills.config import Source, parse, spec
 from skills.control import fr3
+from skills.errors import ConfigError
 from skills.transforms import inverse, pose_matrix
 
 Vec3 = tuple[float, float, float]
@@ -78,11 +83,16 @@ class Slot:
 
 @dataclass(frozen=True)
 class Randomisation:
-    """Uniform ranges of the board pose around its nominal pose (comparison study)."""
+    """Uniform ranges of the board pose around its nominal pose, for the simulator's trials.
 
-    xy: float = spec("board offset in x and y, each uniform in +-xy", "m", ge=0, le=0.2)
+    The defaults are the paper's "moved motherboard" comparison study: +-5 cm, +-15 deg.
+    """
+
+    xy: float = spec(
+        "board offset in x and y, each uniform in +-xy", "m", default=0.05, ge=0, le=0.2
+    )
     yaw_deg: float = spec(
-        "board rotation about the base z, uniform in +-yaw_deg", "deg", ge=0, le=90
+        "board rotation about the base z, uniform in +-yaw_deg", "deg", default=15.0, ge=0, le=90
     )
 
 
@@ -91,25 +101,41 @@ class Board:
     """The motherboard (a textured plate) and where its slot is."""
 
     size: Vec3 = spec("plate length, width, thickness", "m")
-    pose: Pose = spec("board top-surface centre in the robot base frame")
-    slot_pose: Pose = spec("slot frame in the board frame (z out of the slot)")
-    texture: str = spec(
-        "PNG image of the board surface: a regular file in the cell's folder, relative to the "
-        "cell file (no links; at most 8192 px a side and 64 MB)"
+    pose: Pose | None = spec(
+        "board top-surface centre in the robot base frame; the simulator requires it, a real "
+        "cell gets it from the taught seat",
+        default=None,
     )
-    randomisation: Randomisation = spec("board pose randomisation ranges")
+    slot_pose: Pose = spec("slot frame in the board frame (z out of the slot)")
+    texture: str | None = spec(
+        "PNG image of the board surface: a regular file in the cell's folder, relative to the "
+        "cell file (no links; at most 8192 px a side and 64 MB); the simulator requires it",
+        default=None,
+    )
+    randomisation: Randomisation = spec(
+        "board pose randomisation ranges (simulation)", default=Randomisation()
+    )
 
 
 @dataclass(frozen=True)
 class Taught:
-    """EE poses taught once, in the board frame (so they follow the board when it moves)."""
+    """EE poses taught once, in the board frame (so they follow the board when it moves).
 
-    global_view: Pose = spec("EE pose for the global image (far, whole board), board frame")
-    detailed_view: Pose = spec(
-        "EE pose for the detailed image, board frame: the part's edge approach_height over the "
-        "slot, along the slot's axis (checked)"
+    The views may be left out: teach data (taught by guiding the arm) gives them instead.
+    """
+
+    global_view: Pose | None = spec(
+        "EE pose for the global image (far, whole board), board frame; none: from the teach data",
+        default=None,
     )
-    approach_height: float = spec("part edge above the opening before insertion", "m", gt=0, le=0.1)
+    detailed_view: Pose | None = spec(
+        "EE pose for the detailed image, board frame: the part's edge approach_height over the "
+        "slot, along the slot's axis (checked); none: from the teach data",
+        default=None,
+    )
+    approach_height: float = spec(
+        "part edge above the opening before insertion", "m", default=0.005, gt=0, le=0.1
+    )
 
 
 @dataclass(frozen=True)
@@ -246,11 +272,17 @@ class RL:
 class ModelError:
     """How the controller's dynamic model differs from the simulated arm."""
 
-    payload_mass_error: float = spec("payload mass the model misses", "kg", ge=-1, le=1)
-    payload_com_error: float = spec("payload centre-of-mass error along EE z", "m", ge=-0.1, le=0.1)
-    link_mass_error: float = spec("relative link-mass error, uniform in +-", "", ge=0, le=0.5)
+    payload_mass_error: float = spec(
+        "payload mass the model misses", "kg", default=0.1, ge=-1, le=1
+    )
+    payload_com_error: float = spec(
+        "payload centre-of-mass error along EE z", "m", default=0.01, ge=-0.1, le=0.1
+    )
+    link_mass_error: float = spec(
+        "relative link-mass error, uniform in +-", "", default=0.05, ge=0, le=0.5
+    )
     joint_friction_scale: float = spec(
-        "joint friction relative to the identified FR3", "", ge=0, le=5
+        "joint friction relative to the identified FR3", "", default=1.0, ge=0, le=5
     )
 
 
@@ -258,10 +290,16 @@ class ModelError:
 class WrenchSensing:
     """Joint-torque sensing behind the external-wrench estimate."""
 
-    torque_noise: float = spec("joint torque sensor noise, std", "Nm", ge=0, le=5)
-    torque_offset: float = spec("per-joint sensor offset, uniform in +-", "Nm", ge=0, le=5)
-    observer_gain: float = spec("momentum observer gain (its bandwidth)", "1/s", gt=0, le=1000)
-    filter_hz: float = spec("low-pass cut-off on the estimated wrench", "Hz", gt=0, le=500)
+    torque_noise: float = spec("joint torque sensor noise, std", "Nm", default=0.05, ge=0, le=5)
+    torque_offset: float = spec(
+        "per-joint sensor offset, uniform in +-", "Nm", default=0.1, ge=0, le=5
+    )
+    observer_gain: float = spec(
+        "momentum observer gain (its bandwidth)", "1/s", default=60.0, gt=0, le=1000
+    )
+    filter_hz: float = spec(
+        "low-pass cut-off on the estimated wrench", "Hz", default=30.0, gt=0, le=500
+    )
 
 
 @dataclass(frozen=True)
@@ -269,29 +307,35 @@ class CameraError:
     """Depth noise and calibration error of the camera."""
 
     depth_subpixel: float = spec(
-        "stereo subpixel RMS (sigma_z = z^2 sub / (f b))", "px", ge=0, le=1
+        "stereo subpixel RMS (sigma_z = z^2 sub / (f b))", "px", default=0.08, ge=0, le=1
     )
-    depth_baseline: float = spec("stereo baseline", "m", gt=0, le=0.5)
-    depth_dropout: float = spec("share of pixels with no depth", "", ge=0, le=0.5)
+    depth_baseline: float = spec("stereo baseline", "m", default=0.05, gt=0, le=0.5)
+    depth_dropout: float = spec("share of pixels with no depth", "", default=0.01, ge=0, le=0.5)
     focal_error: float = spec(
-        "relative focal-length error of the model, uniform in +-", "", ge=0, le=0.1
+        "relative focal-length error of the model, uniform in +-", "", default=0.01, ge=0, le=0.1
     )
     mount_translation_error: float = spec(
-        "hand-eye translation error, per axis +-", "m", ge=0, le=0.02
+        "hand-eye translation error, per axis +-", "m", default=0.001, ge=0, le=0.02
     )
     mount_rotation_error_deg: float = spec(
-        "hand-eye rotation error, per axis +-", "deg", ge=0, le=5
+        "hand-eye rotation error, per axis +-", "deg", default=0.3, ge=0, le=5
     )
 
 
 @dataclass(frozen=True)
 class GraspError:
-    """How the part sits in the hand at each pick, off the grasp it had when it was taught."""
+    """How the part sits in the hand at each pick, off the grasp it had when it was taught.
+
+    The default is the RAM cell's: a pick from a storage slot with +-0.4 mm of end play, plus
+    the arm's +-0.1 mm pose repeatability, along the edge; the parallel fingers centre the PCB
+    across it; the pick height repeats to +-0.1 mm along the insertion axis.
+    """
 
     translation: Vec3 = spec(
         "in the EE frame (x along the part's edge, y across it, z along the insertion axis), "
         "per axis +-",
         "m",
+        default=(0.0005, 0.00005, 0.0001),
         ge=0,
         le=0.005,
     )
@@ -349,12 +393,19 @@ class Faults:
 
 @dataclass(frozen=True)
 class Uncertainty:
-    """Every source of uncertainty of the simulated cell (each drawn from a seeded rng)."""
+    """Every source of uncertainty of the simulated cell (each drawn from a seeded rng).
 
-    model: ModelError = spec("controller model error")
-    wrench: WrenchSensing = spec("torque sensing and the wrench estimate")
-    camera: CameraError = spec("depth noise and calibration error")
-    grasp: GraspError = spec("the part's pose in the hand, drawn anew for every insertion")
+    Every value has a default: the FR3's and the D435i's figures (``docs/cells.md`` gives their
+    sources), and the RAM cell's grasp error. A section given in part keeps the defaults of
+    what it leaves out.
+    """
+
+    model: ModelError = spec("controller model error", default=ModelError())
+    wrench: WrenchSensing = spec("torque sensing and the wrench estimate", default=WrenchSensing())
+    camera: CameraError = spec("depth noise and calibration error", default=CameraError())
+    grasp: GraspError = spec(
+        "the part's pose in the hand, drawn anew for every insertion", default=GraspError()
+    )
 
 
 @dataclass(frozen=True)
@@ -366,7 +417,7 @@ class Cell:
     part: Part = spec("the part in the hand")
     slot: Slot = spec("the slot it goes into")
     board: Board = spec("the board carrying the slot")
-    taught: Taught = spec("taught poses")
+    taught: Taught = spec("taught poses (teach data gives them instead)", default=Taught())
     camera: Camera = spec("eye-in-hand RGB-D camera")
     controller: Controller = spec("impedance controller")
     contact: Contact = spec("contact-state thresholds")
@@ -374,14 +425,21 @@ class Cell:
     safety: Safety = spec("limits that stop a motion")
     franka: Franka = spec("a real Franka's own reflexes")
     rl: RL = spec("residual RL constants")
-    uncertainty: Uncertainty = spec("uncertainty model")
+    uncertainty: Uncertainty = spec(
+        "uncertainty model of the simulated cell (every value has a default)",
+        default=Uncertainty(),
+    )
     home_q: tuple[float, float, float, float, float, float, float] = spec(
         "joint configuration the arm starts from", "rad"
     )
     faults: Faults = spec(
-        "faults injected in simulation (optional; none by default)", default=Faults()
+        "faults injected in simulation (none by default)", default=Faults()
     )
     path: str = field(default="", metadata={"internal": True})  # set by load_cell, not from YAML
+    # the lines of the file's keys, for errors raised after loading (set by load_cell)
+    source: Source | None = field(
+        default=None, compare=False, repr=False, metadata={"internal": True}
+    )
 
     def slot_in_board(self) -> np.ndarray:
         """Return the 4x4 slot frame in the board frame."""
@@ -409,8 +467,19 @@ class Cell:
 
     @property
     def texture_path(self) -> Path:
-        """Absolute path of the board texture."""
+        """Path of the board texture.
+
+        Raises:
+            ConfigError: the cell gives no ``board.texture`` (see :func:`require_simulation`).
+        """
+        _require(self, "board.texture")
         return self.directory / self.board.texture
+
+    def error(self, key: str, message: str) -> ConfigError:
+        """Return a ConfigError located at ``key``'s line of the cell file (or its section's)."""
+        if self.source is not None:
+            return self.source.error(key, message)
+        return ConfigError(f"{self.path or self.name}: {key} {message}")
 
 
 def load_cell(path: str | Path) -> Cell:
@@ -426,9 +495,71 @@ def load_cell(path: str | Path) -> Cell:
         ConfigError: naming file, line, key path, value and what is allowed.
     """
     cell, src = parse(path, Cell)
-    cell = Cell(**{**cell.__dict__, "path": str(Path(path))})
+    cell = Cell(**{**cell.__dict__, "path": str(Path(path)), "source": src})
     _check_relations(cell, src)
     return cell
+
+
+# What the simulator needs that a real cell does not give, and why (the message says both).
+SIMULATION_KEYS = {
+    "board.pose": "where the simulated board lies, base frame); a real cell gets it from the "
+    "taught seat",
+    "board.texture": "the PNG image the simulated camera sees on the board); a real camera sees "
+    "the board itself",
+}
+
+
+def require_simulation(cell: Cell) -> None:
+    """Check that ``cell`` gives what the simulator needs beyond a real cell's file.
+
+    Call it wherever a simulated scene is built or the simulated board is placed.
+
+    Raises:
+        ConfigError: at the line of the ``board:`` section, naming the missing key, e.g.
+            ``cells/x.yaml:24: board.pose is required in simulation (...)``.
+    """
+    for key in SIMULATION_KEYS:
+        _require(cell, key)
+
+
+def _require(cell: Cell, key: str) -> None:
+    if getattr(cell.board, key.partition(".")[2]) is None:
+        raise cell.error(key, f"is required in simulation ({SIMULATION_KEYS[key]}")
+
+
+def _teach_hint(cell: Cell, key: str) -> str:
+    return (
+        f"teach the cell by guiding the arm (tools/teach.py --cell {cell.path or cell.name} "
+        f"--guide), or give {key} in the cell"
+    )
+
+
+def taught_view(cell: Cell, name: str) -> Pose:
+    """Return the cell's taught view ``name`` (``global_view`` or ``detailed_view``), board
+    frame, for a tool that has no teach data.
+
+    Raises:
+        ConfigError: the cell gives no such view (the message says how to teach it).
+    """
+    pose = getattr(cell.taught, name)
+    if pose is None:
+        key = f"taught.{name}"
+        raise cell.error(key, f"is not given and there is no teach data: {_teach_hint(cell, key)}")
+    return pose
+
+
+def nominal_board(cell: Cell) -> np.ndarray:
+    """Return the board's nominal pose in the base frame (4x4), for a tool with no teach data.
+
+    Raises:
+        ConfigError: the cell gives no ``board.pose`` (the message says how to teach it).
+    """
+    if cell.board.pose is None:
+        raise cell.error(
+            "board.pose",
+            f"is not given and there is no teach data: {_teach_hint(cell, 'board.pose')}",
+        )
+    return cell.board.pose.matrix()
 
 
 MAX_ASSET_BYTES = 64 * 2**20  # an image file larger than this is not a board texture
@@ -473,7 +604,8 @@ def _check_asset(folder: Path, name: str, key: str, src) -> None:
 def _check_relations(cell: Cell, src) -> None:
     """Checks that involve more than one key."""
     part, slot, cam = cell.part, cell.slot, cell.camera
-    _check_asset(cell.directory, cell.board.texture, "board.texture", src)
+    if cell.board.texture is not None:
+        _check_asset(cell.directory, cell.board.texture, "board.texture", src)
     if abs(part.notch_offset) + part.notch_width / 2 >= part.width / 2:
         raise src.error(
             "part.notch_offset", f"puts the notch off the part, got {part.notch_offset}"
@@ -539,7 +671,8 @@ def _check_relations(cell: Cell, src) -> None:
                 f"joint {i + 1} must be within [{lo}, {hi}] rad (the FR3's) less "
                 f"safety.joint_margin ({margin} rad), got {q}",
             )
-    _check_detailed_view(cell, src)
+    if cell.taught.detailed_view is not None:
+        _check_detailed_view(cell, src)
     _check_safety(cell, src)
     problem = jam_problem(cell)
     if problem:
@@ -567,12 +700,23 @@ def _check_safety(cell: Cell, src) -> None:
                 f"must be above safety.workspace.low on every axis, got {list(box.high)} "
                 f"(low {list(box.low)}, axis {'xyz'[axis]})",
             )
+    _check_workspace(cell, src)
+    _check_reflexes(cell, src)
+
+
+def _check_workspace(cell: Cell, src) -> None:
+    """The workspace must hold the taught poses and the seat at the nominal board pose: those
+    the cell gives, and only with a board pose (without one they are checked nowhere here)."""
+    if cell.board.pose is None:
+        return
+    box = cell.safety.workspace
     board = cell.board.pose.matrix()
-    for name, pose in (
-        ("taught.global_view", cell.taught.global_view.matrix()),
-        ("taught.detailed_view", cell.taught.detailed_view.matrix()),
-        ("board.slot_pose", cell.seated_in_board()),
-    ):
+    poses = [
+        (f"taught.{view}", pose.matrix())
+        for view in ("global_view", "detailed_view")
+        if (pose := getattr(cell.taught, view)) is not None
+    ]
+    for name, pose in [*poses, ("board.slot_pose", cell.seated_in_board())]:
         p = (board @ pose)[:3, 3]
         for side, outside in (("low", p < box.low), ("high", p > box.high)):
             if np.any(outside):
@@ -582,6 +726,10 @@ def _check_safety(cell: Cell, src) -> None:
                     f"{[round(float(v), 3) for v in p]} m, base frame), got "
                     f"{list(getattr(box, side))}",
                 )
+
+
+def _check_reflexes(cell: Cell, src) -> None:
+    """The speed limit above the planned speed; the reflexes above the loop's limits, in order."""
     planned = cell.controller.max_velocity[0]
     if cell.safety.max_speed <= planned:
         raise src.error(

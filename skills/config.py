@@ -33,11 +33,15 @@ def spec(
     le: float | None = None,
     choices: tuple[str, ...] | None = None,
 ) -> Any:
-    """Declare a schema field with its documentation, unit and allowed range."""
+    """Declare a schema field with its documentation, unit and allowed range.
+
+    A field with a ``default`` may be left out of the file; in the dataclass it is keyword-only,
+    so optional and required fields can stay in the order the reference lists them.
+    """
     meta = {"doc": doc, "unit": unit, "gt": gt, "ge": ge, "lt": lt, "le": le, "choices": choices}
     if default is dataclasses.MISSING:
         return dataclasses.field(metadata=meta)
-    return dataclasses.field(default=default, metadata=meta)
+    return dataclasses.field(default=default, kw_only=True, metadata=meta)
 
 
 class Source:
@@ -341,8 +345,21 @@ def parse(path: str | Path, cls: type) -> tuple[Any, Source]:
     return _build(node, cls, "", src), src
 
 
+def _optional(hint: Any) -> Any:
+    """Return the type of ``X | None``'s value, X; any other hint as it is."""
+    if isinstance(hint, types.UnionType) or typing.get_origin(hint) is typing.Union:
+        args = [a for a in typing.get_args(hint) if a is not type(None)]
+        if len(args) == 1:
+            return args[0]
+    return hint
+
+
 def describe_schema(cls: type, prefix: str = "") -> list[tuple[str, str, str, str]]:
-    """Return (key path, type, unit and limits, doc) for every field of a schema, depth first."""
+    """Return (key path, type, unit and limits, doc) for every field of a schema, depth first.
+
+    A section that may be left out reads ``optional`` in the unit column; a value that may be
+    left out gives its default there.
+    """
     rows = []
     hints = typing.get_type_hints(cls)
     for field in dataclasses.fields(cls):
@@ -350,9 +367,10 @@ def describe_schema(cls: type, prefix: str = "") -> list[tuple[str, str, str, st
             continue
         path = f"{prefix}{field.name}"
         hint = hints[field.name]
-        if dataclasses.is_dataclass(hint):
-            rows.append((path, "mapping", "", field.metadata.get("doc", "")))
-            rows.extend(describe_schema(hint, path + "."))
+        if dataclasses.is_dataclass(_optional(hint)):
+            note = "" if field.default is dataclasses.MISSING else "optional"
+            rows.append((path, "mapping", note, field.metadata.get("doc", "")))
+            rows.extend(describe_schema(_optional(hint), path + "."))
             continue
         meta = field.metadata
         limits = [
@@ -363,8 +381,11 @@ def describe_schema(cls: type, prefix: str = "") -> list[tuple[str, str, str, st
         if meta.get("choices"):
             limits.append("one of " + ", ".join(meta["choices"]))
         unit = " ".join([meta.get("unit", "")] + limits).strip()
-        if field.default is not dataclasses.MISSING:
-            unit = f"{unit}; default {field.default}".strip("; ")
+        if field.default is None:
+            unit = f"{unit}; optional".strip("; ")
+        elif field.default is not dataclasses.MISSING:
+            default = list(field.default) if isinstance(field.default, tuple) else field.default
+            unit = f"{unit}; default {default}".strip("; ")
         name = getattr(hint, "__name__", str(hint)).replace("typing.", "")
         if isinstance(hint, types.UnionType):  # float | None: a value, or null for none
             args = [a for a in typing.get_args(hint) if a is not type(None)]

@@ -475,9 +475,14 @@ KEY_ERRORS = [
         lambda: drop_key("contact"), ["is missing the required key 'contact'"], id="missing-section"
     ),
     pytest.param(
-        lambda: drop_key("uncertainty.grasp"),
-        ["uncertainty is missing the required key 'grasp'"],
-        id="missing-grasp-uncertainty",
+        lambda: drop_key("board.slot_pose"),
+        ["board is missing the required key 'slot_pose'"],
+        id="missing-slot-pose",
+    ),
+    pytest.param(
+        lambda: drop_key("board.size"),
+        ["board is missing the required key 'size'"],
+        id="missing-board-size",
     ),
     pytest.param(
         lambda: add_line("camera.width", "width: 640"),

@@ -19,8 +19,9 @@ import numpy as np
 from skills import resources
 from skills.apps.insertion import run_insertion
 from skills.apps.runner import TREE_PERIOD
-from skills.cell import Cell
+from skills.cell import Cell, require_simulation
 from skills.errors import RobotError
+from skills.nodes.poses import taught_pose
 from skills.robot.franka import FrankaRobot
 from skills.robot.franka_loop import bare_loop
 from skills.robot.franky_sim import FrankySim
@@ -29,6 +30,20 @@ from skills.transforms import inverse, pose_matrix
 from skills.vision.features import match
 from skills.vision.geometry import ransac_rigid
 from skills.vision.pbvs import inlier_threshold, keyframe, locate
+
+
+def check_bench_cell(cell: Cell, what: str) -> None:
+    """Check that ``cell`` gives what bench ``what`` (robot, vision, franka, soak) uses: the
+    simulated cell for all but franka, and the taught global view for vision.
+
+    Raises:
+        ConfigError: naming the missing key.
+    """
+    if what == "franka":
+        return
+    require_simulation(cell)
+    if what == "vision":
+        taught_pose("global_view", cell, None)
 
 
 def _press_into_contact(robot: MujocoRobot, cell: Cell) -> None:
@@ -108,14 +123,15 @@ def bench_vision(cell: Cell, frames: int = 20, seed: int = 0) -> dict:
     node does. The split times the steps of one locate one by one on the same frames.
     """
     rng = np.random.default_rng(seed)
+    check_bench_cell(cell, "vision")
+    view = taught_pose("global_view", cell, None)
     with MujocoRobot(cell, rng) as robot:
-        taught_pose = cell.board.pose.matrix() @ cell.taught.global_view.matrix()
-        robot.reset_to_pose(taught_pose)
+        robot.reset_to_pose(view)
         taught = robot.capture()
         shots = []
         for _ in range(frames):
             offset = pose_matrix(rng.uniform(-0.02, 0.02, 3), rng.uniform(-5.0, 5.0, 3))
-            robot.reset_to_pose(taught_pose @ offset)
+            robot.reset_to_pose(view @ offset)
             shots.append(robot.capture())
 
     def ms(fn) -> tuple[float, object]:

@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 
 from skills.apps.runner import TREE_PERIOD
-from skills.cell import Cell
+from skills.cell import Cell, nominal_board, require_simulation, taught_view
 from skills.robot.interface import MotionStatus, Robot
 from skills.transforms import rotvec
 
@@ -76,6 +76,17 @@ def _servo_to(
     return residual, command
 
 
+def check_demo_cell(cell: Cell) -> None:
+    """Check that ``cell`` gives what the demo uses: a simulated board and the taught detailed
+    view (the demo has no teach data).
+
+    Raises:
+        ConfigError: naming the missing key (:func:`require_simulation`, :func:`taught_view`).
+    """
+    require_simulation(cell)
+    taught_view(cell, "detailed_view")
+
+
 def run_robot_demo(cell: Cell, robot, log=print) -> DemoResult:
     """Move above the slot, descend aligned, press the part in; return what happened.
 
@@ -84,11 +95,15 @@ def run_robot_demo(cell: Cell, robot, log=print) -> DemoResult:
         robot: a :class:`skills.robot.mujoco.MujocoRobot` of that cell (its truth is read only
             for the report).
         log: where progress lines go.
+
+    Raises:
+        ConfigError: the cell lacks what the demo uses (:func:`check_demo_cell`).
     """
     wall = time.perf_counter()
-    B = cell.board.pose.matrix()
+    check_demo_cell(cell)
+    B = nominal_board(cell)
     above = B @ cell.slot_in_board() @ cell.ee_in_slot(0.03)
-    pre = B @ cell.taught.detailed_view.matrix()
+    pre = B @ taught_view(cell, "detailed_view").matrix()
     seated = B @ cell.seated_in_board()
     log(f"moving above the slot ({cell.slot_in_board()[:3, 3]} m on the board)")
     robot.move_to(above)
@@ -134,7 +149,7 @@ def save_picture(robot, path: Path) -> Path:
     """Render the cell from outside to a PNG (for docs and run folders)."""
     renderer = mujoco.Renderer(robot.model, 720, 960)
     cam = mujoco.MjvCamera()
-    board = robot.cell.board.pose.matrix()
+    board = nominal_board(robot.cell)
     cam.lookat = board[:3, 3] + np.array([-0.1, 0.0, 0.12])
     cam.distance, cam.azimuth, cam.elevation = 1.1, 215.0, -28.0
     renderer.update_scene(robot.data, cam)

@@ -9,11 +9,13 @@ from skills.config import describe_schema
 
 HEADER = """# Cell file reference
 
-Generated from `skills/cell.py` by `python -m skills.apps.docs`; do not edit by hand. Every key is
-required; unknown keys are errors. Units are SI. Frames: `base` (robot base), board (top-surface
-centre), slot (origin at the centre of the slot opening, z out of the slot, x along it), EE
-(Franka's tool point, z along the insertion direction). Where each number of the shipped cells
-comes from: [cells.md](cells.md).
+Generated from `skills/cell.py` by `python -m skills.apps.docs`; do not edit by hand. A key is
+required unless its row says `optional` or gives a default; inside an optional section that is
+given, its required keys are required. Unknown keys are errors. Units are SI. Frames: `base`
+(robot base), board (top-surface centre), slot (origin at the centre of the slot opening, z out
+of the slot, x along it), EE (Franka's tool point, z along the insertion direction). What a real
+cell's file must give, what the simulator needs besides, and where each number of the shipped
+cells comes from: [cells.md](cells.md).
 
 | key | type | unit and limits | meaning |
 |---|---|---|---|

@@ -18,7 +18,7 @@ import py_trees
 
 from skills.apps.runner import JsonLog, attempt_counts, finish_run_folder, run_tree
 from skills.apps.trial import start_trial
-from skills.cell import Cell
+from skills.cell import Cell, require_simulation
 from skills.files import new_folder
 from skills.rl.qtable import choose_policy
 from skills.robot.mujoco import taught_robot
@@ -70,8 +70,10 @@ def run_insertion(
         motion_only: run only the tree's motion nodes (:func:`skills.trees.motion_phases`).
 
     Raises:
-        SkillsError: bad tree, missing teach data or policy (the message says what to run).
+        SkillsError: bad tree, missing teach data or policy (the message says what to run), or
+            a cell without what the simulator needs (:func:`skills.cell.require_simulation`).
     """
+    require_simulation(cell)  # before the run folder is made
     teach = load_teach(cell, teach_dir)
     table = choose_policy(cell, policy)
     py_trees.blackboard.Blackboard.clear()

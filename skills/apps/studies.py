@@ -30,7 +30,7 @@ from skills.apps.pool import WorkerPool
 from skills.apps.runner import TREE_PERIOD, attempt_counts, failure_message, tick_until_done
 from skills.apps.training import fine_insert_node
 from skills.apps.trial import start_trial
-from skills.cell import Cell, load_cell
+from skills.cell import Cell, load_cell, require_simulation
 from skills.files import save_figure_atomic, write_atomic
 from skills.rl.qtable import choose_policy, new_table
 from skills.robot.mujoco import taught_robot
@@ -182,7 +182,12 @@ def _run(job) -> Trial:
 def run_study(
     study: str, cell: Cell, trials: int, seed: int, workers: int, policy: str | None = None
 ) -> tuple[list[Trial], float]:
-    """Run every trial of ``study`` in ``workers`` processes; return the trials (in order)."""
+    """Run every trial of ``study`` in ``workers`` processes; return the trials (in order).
+
+    Raises:
+        ConfigError: the cell lacks what the simulator needs (:func:`require_simulation`).
+    """
+    require_simulation(cell)  # here, not once in every worker
     boards = ("-",) if study == "ablation" else ("fixed", "moved")
     rows = ABLATION_ROWS if study == "ablation" else COMPARISON_ROWS
     jobs = [(row, board, t) for board in boards for row in rows for t in range(trials)]

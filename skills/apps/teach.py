@@ -10,10 +10,10 @@ import py_trees
 
 from skills.apps.hardware import franka_with_camera
 from skills.apps.runner import run_tree
-from skills.cell import Cell
+from skills.cell import Cell, require_simulation
 from skills.errors import SkillsError
 from skills.nodes import MoveToPose, TeachCapture
-from skills.nodes.poses import taught_pose
+from skills.nodes.poses import POSE_NAMES, taught_pose
 from skills.robot.mujoco import taught_robot
 from skills.teach_data import TeachData, now, save_teach
 from skills.vision.features import detect
@@ -28,8 +28,12 @@ def teach_in_simulation(cell: Cell, seed: int, folder: Path, force: bool) -> tup
     slot, while on a real robot the integrator does and the robot records it.
 
     Raises:
+        ConfigError: the cell lacks what the simulator needs (:func:`require_simulation`), or
+            a taught view.
         SkillsError: a view could not be captured (the reason says why).
     """
+    require_simulation(cell)
+    _nominal_poses(cell)
     with taught_robot(cell, seed) as robot:
         frames, sim_s = _capture_views(robot, cell)
     return _save(cell, frames, "mujoco", seed, folder, force, f"{sim_s:.1f} s simulated")
@@ -45,14 +49,23 @@ def teach_on_franka(
     (the slot's pose on the board, from the cell file).
 
     Raises:
+        ConfigError: the cell gives no taught view or no ``board.pose``.
         SkillsError: no robot or camera, or a view could not be captured.
     """
     if camera == "none":
         raise SkillsError("teaching needs a camera: --camera realsense (or scene on franky-sim)")
+    _nominal_poses(cell)
     with franka_with_camera(cell, host, camera) as robot:
         frames, robot_s = _capture_views(robot, cell)
     made_on = f"franka {host}, camera {camera}"
     return _save(cell, frames, made_on, 0, folder, force, f"{robot_s:.1f} s on the arm")
+
+
+def _nominal_poses(cell: Cell) -> None:
+    """Raise now, before a robot is opened, if the cell lacks a pose the teach tree goes to
+    or records (this teach uses the cell's poses, not teach data)."""
+    for name in POSE_NAMES:
+        taught_pose(name, cell, None)
 
 
 def _capture_views(robot, cell: Cell) -> tuple[dict, float]:

@@ -24,7 +24,7 @@ from py_trees.ports import CONST_PREFIX, DOT_REPLACEMENT
 from skills.apps.pool import WorkerPool
 from skills.apps.runner import TREE_PERIOD, tick_until_done
 from skills.apps.trial import start_trial
-from skills.cell import Cell, load_cell
+from skills.cell import Cell, load_cell, require_simulation
 from skills.errors import ConfigError
 from skills.files import file_digest, write_json_atomic
 from skills.nodes import ResidualRLFineInsert
@@ -217,7 +217,11 @@ def train(
     With ``workers`` > 1, episodes run in batches of ``workers`` processes on the same
     snapshot of the table, and their updates are applied in episode order after the batch:
     the result depends on the seed and the number of workers, never on timing.
+
+    Raises:
+        ConfigError: the cell lacks what the simulator needs (:func:`require_simulation`).
     """
+    require_simulation(cell)  # here, not once in every worker
     rl = cell.rl
     table = new_table(
         cell,

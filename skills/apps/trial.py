@@ -12,7 +12,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from skills.cell import Cell
+from skills.cell import Cell, require_simulation
 from skills.robot.mujoco import MujocoRobot
 from skills.transforms import pose_matrix
 
@@ -27,7 +27,12 @@ class TrialStart(NamedTuple):
 
 
 def draw_board_pose(cell: Cell, rng: np.random.Generator) -> tuple[np.ndarray, tuple]:
-    """Return a board pose within the cell's randomisation, and its (dx, dy, yaw_deg)."""
+    """Return a board pose within the cell's randomisation, and its (dx, dy, yaw_deg).
+
+    Raises:
+        ConfigError: the cell gives no ``board.pose`` (:func:`require_simulation`).
+    """
+    require_simulation(cell)
     r = cell.board.randomisation
     dx, dy = rng.uniform(-r.xy, r.xy, 2)
     yaw = rng.uniform(-r.yaw_deg, r.yaw_deg)
@@ -60,7 +65,11 @@ def start_trial(
         moved: draw the board pose within the cell's randomisation; else the taught pose.
         view: start at rest at this EE pose moved by an initial error (the paper's training
             and ablation start: the detailed view); None starts at the cell's home pose.
+
+    Raises:
+        ConfigError: the cell lacks what the simulator needs (:func:`require_simulation`).
     """
+    require_simulation(cell)
     board, board_offset = (
         draw_board_pose(cell, rng) if moved else (cell.board.pose.matrix(), NOT_MOVED)
     )

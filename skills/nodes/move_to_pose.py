@@ -6,6 +6,7 @@ import numpy as np
 from py_trees.common import Status
 from py_trees.ports import PortInformation
 
+from skills.errors import ConfigError
 from skills.nodes.base import SkillNode, number, running
 from skills.nodes.poses import POSE_NAMES, PoseName, taught_pose
 from skills.transforms import rotvec
@@ -33,7 +34,7 @@ class MoveToPose(SkillNode):
         self._error = None
         try:
             goal = taught_pose(self.param("pose"), self.cell, getattr(self, "teach", None))
-        except ValueError as exc:
+        except (ValueError, ConfigError) as exc:  # an unknown name; a view nobody taught
             self._error = str(exc)
             return
         self._goal = goal

@@ -8,7 +8,7 @@ import enum
 import numpy as np
 from py_trees.ports import PortInformation
 
-from skills.cell import Cell
+from skills.cell import Cell, nominal_board, taught_view
 from skills.teach_data import TeachData
 
 POSE_NAMES = ("global_view", "detailed_view", "seated")
@@ -21,6 +21,8 @@ def taught_pose(name: str, cell: Cell, teach: TeachData | None) -> np.ndarray:
 
     Raises:
         ValueError: an unknown name (the message lists the valid ones).
+        ConfigError: no teach data, and the cell does not give the view or the board's pose
+            (the message says how to teach them).
     """
     if name not in POSE_NAMES:
         raise ValueError(f"unknown pose '{name}'; valid: {', '.join(POSE_NAMES)}")
@@ -30,13 +32,8 @@ def taught_pose(name: str, cell: Cell, teach: TeachData | None) -> np.ndarray:
             "detailed_view": teach.T_detailed,
             "seated": teach.T_seated,
         }[name].copy()
-    board = cell.board.pose.matrix()
-    local = {
-        "global_view": cell.taught.global_view.matrix(),
-        "detailed_view": cell.taught.detailed_view.matrix(),
-        "seated": cell.seated_in_board(),
-    }[name]
-    return board @ local
+    local = cell.seated_in_board() if name == "seated" else taught_view(cell, name).matrix()
+    return nominal_board(cell) @ local
 
 
 def inserted_depth(cell: Cell, T_seated: np.ndarray, pose_ee_in_base: np.ndarray) -> float:

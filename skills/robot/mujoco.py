@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from skills.cell import Cell
+from skills.cell import Cell, require_simulation
 from skills.control import servo
 from skills.control.chain import chain_from_pinocchio, new_terms
 from skills.control.model import ArmModel, Payload
@@ -65,6 +65,9 @@ class MujocoRobot(ImpedanceCommands):
         faults: inject the cell's ``faults:`` (camera, wrench, the wrong part, a jam); only a
             run of a tree asks for them (:func:`skills.apps.insertion.run_insertion`). The wrong
             part and a jam are built into the model, so they need ``model`` left out.
+
+    Raises:
+        ConfigError: the cell lacks what the simulator needs (:func:`require_simulation`).
     """
 
     def __init__(
@@ -77,6 +80,7 @@ class MujocoRobot(ImpedanceCommands):
         hidden: uncertainty.Realisation | None = None,
         faults: bool = False,
     ):
+        require_simulation(cell)
         self.cell = cell
         self.rng = rng
         if model is not None and faults and (cell.faults.wrong_part or cell.faults.jammed_part):

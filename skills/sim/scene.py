@@ -14,7 +14,7 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
-from skills.cell import Cell
+from skills.cell import Cell, require_simulation
 from skills.control import fr3
 from skills.transforms import pose_matrix
 
@@ -377,7 +377,12 @@ def _add_camera(spec: mujoco.MjSpec, hand, cell: Cell) -> None:
 
 
 def build_spec(cell: Cell, faults: bool = False) -> mujoco.MjSpec:
-    """Return the MjSpec of a cell (not yet compiled)."""
+    """Return the MjSpec of a cell (not yet compiled).
+
+    Raises:
+        ConfigError: the cell lacks what the simulator needs (:func:`require_simulation`).
+    """
+    require_simulation(cell)
     spec = mujoco.MjSpec()
     spec.modelname = cell.name
     spec.compiler.degree = False

@@ -45,7 +45,7 @@ def main(argv=None, prog: str | None = None) -> int:
         parser.error("only franka takes --host")
     # imported once the arguments are good: --help and a bad argument answer at once,
     # without loading MuJoCo and numba
-    from skills.apps.bench import bench_franka, bench_robot, bench_vision
+    from skills.apps.bench import bench_franka, bench_robot, bench_vision, check_bench_cell
     from skills.apps.cli import load_cell_or_report, note_first_compile
     from skills.versions import versions, versions_line
 
@@ -53,6 +53,13 @@ def main(argv=None, prog: str | None = None) -> int:
     if cell is None:
         return 2
     note_first_compile(real_arm=args.what == "franka")
+    from skills.errors import ConfigError
+
+    try:
+        check_bench_cell(cell, args.what)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     if args.what == "vision":
         figures = bench_vision(cell)
     elif args.what == "soak":

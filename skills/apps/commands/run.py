@@ -235,9 +235,15 @@ def _tree(cell, args) -> int:
 def _demo(cell, args) -> int:
     import numpy as np
 
-    from skills.apps.demo import run_robot_demo, save_picture
+    from skills.apps.demo import check_demo_cell, run_robot_demo, save_picture
+    from skills.errors import ConfigError
     from skills.robot.mujoco import MujocoRobot
 
+    try:
+        check_demo_cell(cell)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     with MujocoRobot(cell, np.random.default_rng(args.seed)) as robot:
         result = run_robot_demo(
             cell, robot, log=lambda line: print(f"[{robot.state().time:6.2f} s] {line}")
