@@ -432,9 +432,7 @@ class Cell:
     home_q: tuple[float, float, float, float, float, float, float] = spec(
         "joint configuration the arm starts from", "rad"
     )
-    faults: Faults = spec(
-        "faults injected in simulation (none by default)", default=Faults()
-    )
+    faults: Faults = spec("faults injected in simulation (none by default)", default=Faults())
     path: str = field(default="", metadata={"internal": True})  # set by load_cell, not from YAML
     # the lines of the file's keys, for errors raised after loading (set by load_cell)
     source: Source | None = field(

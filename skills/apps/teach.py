@@ -28,12 +28,10 @@ def teach_in_simulation(cell: Cell, seed: int, folder: Path, force: bool) -> tup
     slot, while on a real robot the integrator does and the robot records it.
 
     Raises:
-        ConfigError: the cell lacks what the simulator needs (:func:`require_simulation`), or
-            a taught view.
+        ConfigError: the cell lacks what this teach uses (:func:`check_teach_cell`).
         SkillsError: a view could not be captured (the reason says why).
     """
-    require_simulation(cell)
-    _nominal_poses(cell)
+    check_teach_cell(cell, on_robot=False)
     with taught_robot(cell, seed) as robot:
         frames, sim_s = _capture_views(robot, cell)
     return _save(cell, frames, "mujoco", seed, folder, force, f"{sim_s:.1f} s simulated")
@@ -49,21 +47,28 @@ def teach_on_franka(
     (the slot's pose on the board, from the cell file).
 
     Raises:
-        ConfigError: the cell gives no taught view or no ``board.pose``.
+        ConfigError: the cell lacks what this teach uses (:func:`check_teach_cell`).
         SkillsError: no robot or camera, or a view could not be captured.
     """
     if camera == "none":
         raise SkillsError("teaching needs a camera: --camera realsense (or scene on franky-sim)")
-    _nominal_poses(cell)
+    check_teach_cell(cell, on_robot=True)
     with franka_with_camera(cell, host, camera) as robot:
         frames, robot_s = _capture_views(robot, cell)
     made_on = f"franka {host}, camera {camera}"
     return _save(cell, frames, made_on, 0, folder, force, f"{robot_s:.1f} s on the arm")
 
 
-def _nominal_poses(cell: Cell) -> None:
-    """Raise now, before a robot is opened, if the cell lacks a pose the teach tree goes to
-    or records (this teach uses the cell's poses, not teach data)."""
+def check_teach_cell(cell: Cell, on_robot: bool) -> None:
+    """Check, before a robot is opened, that ``cell`` gives what this teach uses: the poses
+    the teach tree goes to and records (the cell's, as there is no teach data yet) and, in
+    simulation (``on_robot`` False), the simulated board.
+
+    Raises:
+        ConfigError: naming the missing key and how to teach it.
+    """
+    if not on_robot:
+        require_simulation(cell)
     for name in POSE_NAMES:
         taught_pose(name, cell, None)
 

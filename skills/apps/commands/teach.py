@@ -42,6 +42,7 @@ def main(argv=None, prog: str | None = None) -> int:
     # imported once the arguments are good: --help and a bad argument answer at once,
     # without loading MuJoCo and numba
     from skills.apps.cli import load_cell_or_report, note_first_compile, refuse_installed
+    from skills.apps.teach import check_teach_cell
     from skills.errors import BusyError, RobotError, SkillsError
     from skills.teach_data import teach_folder
 
@@ -50,6 +51,7 @@ def main(argv=None, prog: str | None = None) -> int:
         return 2
     folder = args.out or teach_folder(cell)
     try:
+        check_teach_cell(cell, on_robot=args.robot == "franka")
         refuse_installed(folder, "--out FOLDER")
     except SkillsError as exc:
         print(f"error: {exc}", file=sys.stderr)
