@@ -2,13 +2,14 @@
 
 ``load_cell("cells/ram.yaml")`` returns a frozen :class:`Cell`. Every key, its unit and its
 allowed range is declared here once; ``docs/cell-reference.md`` is generated from this module.
-A real cell's file may leave out what only the simulator uses: the uncertainty model and the
-board's randomisation have defaults, and the simulator asks for the board's pose and texture
-itself (:func:`require_simulation`). The taught views may come from teach data instead
-(:func:`taught_view`).
 Frames: the robot base (``base``), the board (top surface centre), the slot (origin at the
 centre of the slot opening, z out of the slot, x along its length) and the end effector
 (``ee``, Franka's tool point, z along the insertion direction).
+
+A real cell's file may leave out what only the simulator uses: the uncertainty model and the
+board's randomisation have defaults, and the simulator asks for the board's pose and texture
+itself (:func:`require_simulation`). The taught views may come from teach data instead
+(:func:`taught_view`, :func:`nominal_board`).
 """
 
 from __future__ import annotations
@@ -498,12 +499,17 @@ def load_cell(path: str | Path) -> Cell:
     return cell
 
 
-# What the simulator needs that a real cell does not give, and why (the message says both).
+# What the simulator needs that a real cell's file does not give: (what it is, why a real
+# cell has none); the message says both.
 SIMULATION_KEYS = {
-    "board.pose": "where the simulated board lies, base frame); a real cell gets it from the "
-    "taught seat",
-    "board.texture": "the PNG image the simulated camera sees on the board); a real camera sees "
-    "the board itself",
+    "board.pose": (
+        "where the simulated board lies, base frame",
+        "a real cell gets it from the taught seat",
+    ),
+    "board.texture": (
+        "the PNG image the simulated camera sees on the board",
+        "a real camera sees the board itself",
+    ),
 }
 
 
@@ -522,7 +528,8 @@ def require_simulation(cell: Cell) -> None:
 
 def _require(cell: Cell, key: str) -> None:
     if getattr(cell.board, key.partition(".")[2]) is None:
-        raise cell.error(key, f"is required in simulation ({SIMULATION_KEYS[key]}")
+        what, real = SIMULATION_KEYS[key]
+        raise cell.error(key, f"is required in simulation ({what}); {real}")
 
 
 def _teach_hint(cell: Cell, key: str) -> str:

@@ -52,7 +52,6 @@ def main(argv=None, prog: str | None = None) -> int:
     cell = load_cell_or_report(args.cell)
     if cell is None:
         return 2
-    note_first_compile(real_arm=args.what == "franka")
     from skills.errors import ConfigError
 
     try:
@@ -60,6 +59,7 @@ def main(argv=None, prog: str | None = None) -> int:
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    note_first_compile(real_arm=args.what == "franka")
     if args.what == "vision":
         figures = bench_vision(cell)
     elif args.what == "soak":
