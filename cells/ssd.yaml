@@ -55,6 +55,8 @@ calibration:              # tools/calibrate.py: a ChArUco target beside the boar
     marker: 0.022         # m
     dictionary: DICT_4X4_50
   pose: {xyz: [0.55, 0.25, 0.05], rpy_deg: [0, 0, 0]}  # m, base frame, to a few cm: where it lies
+  distance: 0.40          # m, camera to target: the 7x5 target fills the image the hand leaves free
+  tilt_deg: 30            # deg, the views' largest tilt off the target's normal
 
 controller:
   translational_stiffness: 3000.0

@@ -10,10 +10,10 @@ import py_trees
 
 from skills.apps.hardware import franka_with_camera
 from skills.apps.runner import run_tree
-from skills.cell import Cell
+from skills.cell import Cell, require_simulation
 from skills.errors import SkillsError
 from skills.nodes import MoveToPose, TeachCapture
-from skills.nodes.poses import taught_pose
+from skills.nodes.poses import POSE_NAMES, taught_pose
 from skills.robot.mujoco import taught_robot
 from skills.teach_data import TeachData, now, save_teach
 from skills.vision.features import detect
@@ -28,8 +28,10 @@ def teach_in_simulation(cell: Cell, seed: int, folder: Path, force: bool) -> tup
     slot, while on a real robot the integrator does and the robot records it.
 
     Raises:
+        ConfigError: the cell lacks what this teach uses (:func:`check_teach_cell`).
         SkillsError: a view could not be captured (the reason says why).
     """
+    check_teach_cell(cell, on_robot=False)
     with taught_robot(cell, seed) as robot:
         frames, sim_s = _capture_views(robot, cell)
     return _save(cell, frames, "mujoco", seed, folder, force, f"{sim_s:.1f} s simulated")
@@ -45,14 +47,30 @@ def teach_on_franka(
     (the slot's pose on the board, from the cell file).
 
     Raises:
+        ConfigError: the cell lacks what this teach uses (:func:`check_teach_cell`).
         SkillsError: no robot or camera, or a view could not be captured.
     """
     if camera == "none":
         raise SkillsError("teaching needs a camera: --camera realsense (or scene on franky-sim)")
+    check_teach_cell(cell, on_robot=True)
     with franka_with_camera(cell, host, camera) as robot:
         frames, robot_s = _capture_views(robot, cell)
     made_on = f"franka {host}, camera {camera}"
     return _save(cell, frames, made_on, 0, folder, force, f"{robot_s:.1f} s on the arm")
+
+
+def check_teach_cell(cell: Cell, on_robot: bool) -> None:
+    """Check, before a robot is opened, that ``cell`` gives what this teach uses: the poses
+    the teach tree goes to and records (the cell's, as there is no teach data yet) and, in
+    simulation (``on_robot`` False), the simulated board.
+
+    Raises:
+        ConfigError: naming the missing key and how to teach it.
+    """
+    if not on_robot:
+        require_simulation(cell)
+    for name in POSE_NAMES:
+        taught_pose(name, cell, None)
 
 
 def _capture_views(robot, cell: Cell) -> tuple[dict, float]:

@@ -14,7 +14,7 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
-from skills.cell import Cell
+from skills.cell import Cell, require_simulation
 from skills.control import fr3
 from skills.transforms import pose_matrix
 from skills.vision import charuco
@@ -403,7 +403,12 @@ def _add_target(spec: mujoco.MjSpec, cell: Cell) -> None:
 
 def build_spec(cell: Cell, faults: bool = False, calibration_target: bool = False) -> mujoco.MjSpec:
     """Return the MjSpec of a cell (not yet compiled); ``calibration_target``: with the cell's
-    ChArUco target (its ``calibration:`` section) in the scene."""
+    ChArUco target (its ``calibration:`` section) in the scene.
+
+    Raises:
+        ConfigError: the cell lacks what the simulator needs (:func:`require_simulation`).
+    """
+    require_simulation(cell)
     spec = mujoco.MjSpec()
     spec.modelname = cell.name
     spec.compiler.degree = False
