@@ -114,3 +114,24 @@ def test_the_skills_command_lists_its_commands_and_refuses_an_unknown_one(capsys
     assert skills_main(["fly"]) == 2
     assert "unknown command 'fly'" in capsys.readouterr().err
     assert skills_main([]) == 2
+
+
+def test_a_slowed_run_scales_the_planned_motion_and_keeps_the_safety_limits(ram_cell):
+    from skills.apps.commands.run import slowed
+
+    slow = slowed(ram_cell, 0.25)
+    assert slow.controller.max_velocity == pytest.approx((0.0375, 0.15))
+    assert slow.controller.max_acceleration == pytest.approx((0.15, 0.5))
+    assert slow.controller.max_jerk == pytest.approx((1.5, 5.0))
+    assert slow.safety == ram_cell.safety
+    assert slow.controller.translational_stiffness == ram_cell.controller.translational_stiffness
+
+
+@pytest.mark.parametrize("speed", ["0.05", "1.5"])
+def test_a_speed_outside_its_range_is_a_usage_error(speed, capsys):
+    from skills.apps.commands.run import main as run_main
+
+    with pytest.raises(SystemExit) as exit_:
+        run_main(["trees/insert.yaml", "--speed", speed])
+    assert exit_.value.code == 2
+    assert "--speed must be within 0.1 and 1" in capsys.readouterr().err

@@ -64,6 +64,13 @@ def _args(argv, prog=None):
         help="run only the tree's motion nodes (moves through free space)",
     )
     parser.add_argument(
+        "--speed",
+        type=float,
+        default=1.0,
+        help="scale the cell's planned speeds, accelerations and jerks by this share (0.1-1): "
+        "first runs on a real cell go slowly",
+    )
+    parser.add_argument(
         "--json", action="store_true", help="print one JSON object as the last line"
     )
     args = parser.parse_args(argv)
@@ -75,6 +82,8 @@ def _args(argv, prog=None):
         parser.error("--demo runs in simulation only")
     if args.host and args.robot != "franka":
         parser.error("--host is for --robot franka")
+    if not 0.1 <= args.speed <= 1.0:
+        parser.error(f"--speed must be within 0.1 and 1 (a share of the cell's), got {args.speed}")
     if args.fault and (args.robot == "franka" or args.demo):
         parser.error("--fault injects faults in a simulated run of a tree only")
     return args
@@ -89,6 +98,8 @@ def main(argv=None, prog: str | None = None) -> int:
     cell = load_cell_or_report(args.cell)
     if cell is None:
         return 2
+    if args.speed != 1.0:
+        cell = slowed(cell, args.speed)
     if args.fault:
         from skills.errors import SkillsError
         from skills.sim.faults import with_faults
@@ -113,6 +124,19 @@ def main(argv=None, prog: str | None = None) -> int:
     if args.robot == "franka":
         return _franka(cell, args)
     return _tree(cell, args)
+
+
+def slowed(cell, share: float):
+    """Return the cell with its planned speeds, accelerations and jerks scaled by ``share``
+    (the safety limits stay: a slow run is stopped where a fast one would be)."""
+    import dataclasses
+
+    c = cell.controller
+    scaled = {
+        name: tuple(v * share for v in getattr(c, name))
+        for name in ("max_velocity", "max_acceleration", "max_jerk")
+    }
+    return dataclasses.replace(cell, controller=dataclasses.replace(c, **scaled))
 
 
 def _shower(args):
