@@ -366,3 +366,15 @@ def test_the_tool_calibrates_through_the_franka_backend_on_franky_sim(tmp_path, 
     assert report["poses_used"] == 12
     assert report["mount_error_mm"] <= 0.5 and report["mount_error_deg"] <= 0.1
     assert not report["written"]
+
+
+def test_a_misplaced_corner_is_dropped_and_the_rest_solved_again(ram_cell):
+    poses, detections = _synthetic_views(ram_cell, noise_px=0.03)
+    clean = cal.solve(ram_cell, poses, detections, len(poses))
+    bad = detections[4]
+    points = bad.image_points.copy()
+    points[3] += (2.5, -1.5)  # a corner the detector put 3 px off
+    detections[4] = bad._replace(image_points=points)
+    result = cal.solve(ram_cell, poses, detections, len(poses))
+    assert result.corners_dropped == 1
+    assert cal.pose_error(result.T_cam_ee, clean.T_cam_ee)[0] < 0.02

@@ -85,6 +85,7 @@ class Calibration:
     robot_s: float  # robot time the calibration took
     T_target_in_base: np.ndarray = dataclasses.field(default_factory=lambda: np.eye(4))
     views: tuple = ()  # (image, EE pose, detection) of every view the target was found in
+    corners_dropped: int = 0  # corners left out as outliers of the first fit
 
     def mount_pose(self) -> dict:
         """Return the mount as a cell's pose: {xyz [m], rpy_deg [deg]}."""
@@ -177,7 +178,7 @@ def camera_view(
 def candidate_views(cell: Cell, aim: tuple[float, float], count: int = CANDIDATES) -> list:
     """Return camera poses in the target frame: tilts from a third to all of
     ``calibration.tilt_deg`` towards azimuths a golden angle apart, rolls of 10-25 deg
-    alternating in sign, distances 0.8-1.2 times ``calibration.distance``, each with the
+    alternating in sign, distances 0.8-1.4 times ``calibration.distance``, each with the
     target's centre at the ``aim`` pixel (low-discrepancy sequences: no two views alike)."""
     tilt = np.radians(cell.calibration.tilt_deg)
     golden = np.pi * (3 - np.sqrt(5))
@@ -189,9 +190,10 @@ def candidate_views(cell: Cell, aim: tuple[float, float], count: int = CANDIDATE
         view_dir = np.array(
             [np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)]
         )
-        # nearer and further by up to a fifth: the arm's own travel along the optical axis
-        # then fixes the focal length, which tilts alone leave loosely tied to the distance
-        scale = 0.8 + 0.4 * ((k * 0.754878) % 1.0)
+        # nearer and further (0.8-1.4 times the distance): the arm's own travel along the
+        # optical axis then fixes the focal length, which tilts alone leave loosely tied to
+        # the distance (over 0.8-1.2 the mount's error along the axis was twice as large)
+        scale = 0.8 + 0.6 * ((k * 0.754878) % 1.0)
         views.append(camera_view(cell, view_dir, roll, aim, scale))
     return views
 
@@ -363,6 +365,42 @@ def calibrate(
     return dataclasses.replace(result, views=tuple(zip(images, poses, detections, strict=True)))
 
 
+# [px] a corner further than this from the first fit's prediction, and more than
+# OUTLIER_RATIO times the fit's RMS, is a misplaced detection
+OUTLIER_PX = 1.0
+OUTLIER_RATIO = 6.0
+
+
+def _solve_once(cell: Cell, poses: list, detections: list):
+    # The principal point stays the camera's own (its factory calibration): free, it trades
+    # off against the mount's rotation and the views cannot tell them apart. The focal
+    # lengths are refined with the mount (handeye.refine).
+    K = _intrinsics(cell)
+    seen = [charuco.target_pose(d, K).T_target_in_cam for d in detections]
+    solutions = handeye.solve_all(poses, seen, detections, K)
+    if not solutions:
+        raise CalibrationError("no hand-eye method found a mount from these views")
+    best, K = handeye.refine(solutions[0], poses, seen, detections, K)
+    return solutions, best, K
+
+
+def _without_outliers(best, K, poses: list, detections: list) -> list:
+    limit = max(OUTLIER_PX, OUTLIER_RATIO * best.residual.reprojection_px)
+    kept = []
+    for T_ee, found in zip(poses, detections, strict=True):
+        predicted = inverse(T_ee @ best.T_cam_ee) @ best.T_target_in_base
+        error = np.linalg.norm(
+            charuco.project(K, predicted, found.object_points) - found.image_points, axis=1
+        )
+        good = error <= limit
+        if good.sum() < charuco.MIN_CORNERS:
+            return detections  # a view would lose too much: keep every corner
+        kept.append(
+            charuco.Detection(found.ids[good], found.image_points[good], found.object_points[good])
+        )
+    return kept
+
+
 def solve(
     cell: Cell, poses: list, detections: list, planned: int, robot_s: float = 0.0
 ) -> Calibration:
@@ -378,15 +416,15 @@ def solve(
             f"and {smallest:.1f} deg, at least {MIN_ROTATION_SPREAD_DEG} needed about every "
             "axis); the views must tilt in different directions and roll about the optical axis"
         )
-    # The principal point stays the camera's own (its factory calibration): free, it trades
-    # off against the mount's rotation and the views cannot tell them apart. The focal
-    # lengths are refined with the mount (handeye.refine).
-    K = _intrinsics(cell)
-    seen = [charuco.target_pose(d, K).T_target_in_cam for d in detections]
-    solutions = handeye.solve_all(poses, seen, detections, K)
-    if not solutions:
-        raise CalibrationError("no hand-eye method found a mount from these views")
-    best, K = handeye.refine(solutions[0], poses, seen, detections, K)
+    solutions, best, K = _solve_once(cell, poses, detections)
+    # A corner the detector misplaced (a marker cut by the image's edge or the hand) pulls
+    # the fit: once, every corner far off the fit's prediction is dropped and all is solved
+    # again, if every view keeps enough corners.
+    kept = _without_outliers(best, K, poses, detections)
+    dropped = sum(len(a.ids) - len(b.ids) for a, b in zip(detections, kept, strict=True))
+    if dropped:
+        solutions, best, K = _solve_once(cell, poses, kept)
+        detections = kept
     methods = {s.method: tuple(round(v, 4) for v in s.residual) for s in solutions}
     methods[best.method] = tuple(round(v, 4) for v in best.residual)
     result = Calibration(
@@ -402,6 +440,7 @@ def solve(
         (largest, smallest),
         robot_s,
         best.T_target_in_base,
+        corners_dropped=dropped,
     )
     if result.reprojection_px > MAX_REPROJECTION_PX:
         raise CalibrationError(
@@ -429,6 +468,7 @@ def report(cell: Cell, result: Calibration, truth: np.ndarray | None, written: b
         "spread_deg": round(result.spread_deg, 4),
         "poses_used": result.views_used,
         "poses_planned": result.views_planned,
+        "corners_dropped": result.corners_dropped,
         "method": result.method,
         "methods": {
             name: dict(zip(("reprojection_px", "spread_mm", "spread_deg"), values, strict=True))
