@@ -4,6 +4,10 @@ servo law's state (:mod:`skills.control.servo`), and the results of its events.
 A backend keeps ``self._loop`` (a :class:`skills.control.servo.State`) and ``self.cell``,
 gives its robot time through ``_now()``, and guards the loop's state with ``_guard()`` (a lock
 when the loop runs in another thread, nothing when it runs in the caller's).
+
+Guiding (:meth:`ImpedanceCommands.set_guiding`) is the law's hold with no stiffness: the
+torque is then ``J^T (-D v) + g``, a damper a person pushes the arm through by hand, gravity
+compensated (by the robot itself on a Franka, by the controller's model in simulation).
 """
 
 from __future__ import annotations
@@ -27,8 +31,20 @@ from skills.control.servo import (
     Vector,
 )
 from skills.control.trajectory import CartesianTrajectory
+from skills.errors import RobotError
 from skills.robot.interface import MotionResult, MotionStatus
 from skills.transforms import make_transform, rotvec_matrix
+
+# Guiding by hand. ISO 10218-1:2011 (5.10.3, 5.6) asks for hand guiding at a safety-rated
+# reduced speed, at most 250 mm/s. A person's push of 20 N (a firm push with the fingers)
+# should move the part at most 0.1 m/s, well under it: D_t = 20 N / 0.1 m/s. Turning the part
+# by the same 20 N at the hand's ~0.1 m span (2 Nm) should move the tool point no faster:
+# 1 rad/s, D_r = 2 Nm / 1 rad/s = D_t x (0.1 m)^2.
+GUIDE_PUSH = 20.0  # [N] the firm push the guiding damping is sized for
+GUIDE_LEVER = 0.1  # [m] the hand's span: the same push turns the part by 2 Nm
+GUIDE_SPEED = 0.1  # [m/s] the tool point's speed under that push (ISO 10218-1: <= 0.25 m/s)
+GUIDE_TRANSLATIONAL_DAMPING = GUIDE_PUSH / GUIDE_SPEED  # [N s/m] 200
+GUIDE_ROTATIONAL_DAMPING = GUIDE_TRANSLATIONAL_DAMPING * GUIDE_LEVER**2  # [Nm s/rad] 2
 
 
 def _guarded(method):
@@ -45,6 +61,8 @@ def _guarded(method):
 class ImpedanceCommands:
     """Commands of the Robot protocol on the shared 1 kHz loop state."""
 
+    _guiding = False  # compliant, guided by hand (set_guiding)
+
     def _now(self) -> float:
         raise NotImplementedError
 
@@ -52,6 +70,9 @@ class ImpedanceCommands:
         return contextlib.nullcontext()
 
     def _reset_result(self) -> None:
+        if self._guiding:  # a reset ends guiding: the stiffness is back
+            self._loop.K[:], self._loop.D[:] = self._gains_before
+        self._guiding = False
         self._result = MotionResult("hold", MotionStatus.IDLE)
         self._kind = "hold"
         self._command_t0 = 0.0
@@ -129,6 +150,8 @@ class ImpedanceCommands:
         The trajectory is planned outside the guard: a loop in another process keeps running
         meanwhile, and only the copy into its state is guarded.
         """
+        if self._refused_while_guiding("move"):
+            return
         box = self.cell.safety.workspace
         p = np.asarray(pose_ee_in_base, float)[:3, 3]
         if np.any(p < box.low) or np.any(p > box.high):
@@ -195,6 +218,8 @@ class ImpedanceCommands:
                 stops it (a search ends when the part drops by ``max_travel``, or at the
                 radius or the duration).
         """
+        if self._refused_while_guiding("press"):
+            return
         press = self.cell.press
         self._start("press")
         s = self._loop
@@ -226,7 +251,17 @@ class ImpedanceCommands:
 
     @_guarded
     def set_stiffness(self, translational: float, rotational: float) -> None:
-        """Set the Cartesian stiffness [N/m, Nm/rad] (within the Franka's 3000 / 300)."""
+        """Set the Cartesian stiffness [N/m, Nm/rad] (within the Franka's 3000 / 300).
+
+        Raises:
+            ValueError: out of that range.
+            RobotError: the arm is being guided (end it with ``set_guiding(False)`` first).
+        """
+        if self._guiding:
+            raise RobotError(
+                "the arm is being guided: end guiding (set_guiding(False)) before setting its "
+                "stiffness"
+            )
         if not (0 < translational <= 3000 and 0 < rotational <= 300):
             raise ValueError(
                 f"stiffness must be in (0, 3000] N/m and (0, 300] Nm/rad, got "
@@ -237,8 +272,53 @@ class ImpedanceCommands:
         self._loop.D[:] = damping_from_stiffness(K, self.cell.controller.damping_ratio)
 
     @_guarded
-    def hold(self) -> None:
-        """Stop the current command and hold the current pose."""
+    def set_guiding(self, on: bool) -> None:
+        """Make the arm compliant for a person to guide it by hand (``on``), or stiff again.
+
+        On: the running command stops, the stiffness is zero and the damping
+        ``GUIDE_TRANSLATIONAL_DAMPING`` [N s/m] and ``GUIDE_ROTATIONAL_DAMPING`` [Nm s/rad];
+        gravity stays compensated, so the arm floats and a push of ``GUIDE_PUSH`` moves it at
+        ``GUIDE_SPEED``. The loop's limits are checked only while a move or a press runs, so
+        none applies while guided: the person moves the arm, the damping bounds its speed, and
+        a Franka's own reflexes and safety configuration stay armed. A move or press asked
+        for meanwhile fails at once. Off: the stiffness from before guiding (the cell's) is
+        back, and the arm holds where it is: the set-point is the measured pose, so nothing
+        jumps.
+        """
+        if on == self._guiding:
+            return
+        s = self._loop
+        if on:
+            self._stop_command()
+            self._gains_before = (s.K.copy(), s.D.copy())
+            s.K[:] = 0.0
+            s.D[:3] = GUIDE_TRANSLATIONAL_DAMPING
+            s.D[3:] = GUIDE_ROTATIONAL_DAMPING
+        else:
+            s.T_sp[:] = s.terms.T  # before the stiffness: the first stiff tick pulls nowhere
+            K, D = self._gains_before
+            s.K[:], s.D[:] = K, D
+        self._guiding = bool(on)
+
+    @property
+    def guiding(self) -> bool:
+        """Whether the arm is compliant, being guided by hand (:meth:`set_guiding`)."""
+        return self._guiding
+
+    def _refused_while_guiding(self, kind: str) -> bool:
+        """Fail a move or press asked for while the arm is being guided (it would not hold
+        its path with no stiffness)."""
+        if not self._guiding:
+            return False
+        with self._guard():
+            self._result = MotionResult(
+                kind,
+                MotionStatus.FAILED,
+                "the arm is being guided by hand: end guiding (set_guiding(False)) first",
+            )
+        return True
+
+    def _stop_command(self) -> None:
         if self._result.status is MotionStatus.RUNNING:
             self._result = MotionResult(
                 self._kind,
@@ -250,6 +330,13 @@ class ImpedanceCommands:
             )
         self._clear_command()
         self._loop.T_sp[:] = self._loop.terms.T
+
+    @_guarded
+    def hold(self) -> None:
+        """Stop the current command and hold the current pose, stiff (guiding ends)."""
+        self._stop_command()
+        if self._guiding:
+            self.set_guiding(False)
 
     def motion(self) -> MotionResult:
         """Return the status of the last command."""

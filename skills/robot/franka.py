@@ -329,6 +329,8 @@ class FrankaRobot(ImpedanceCommands):
         if getattr(self, "_closed", True):
             return
         self._closed = True
+        if self._guiding:  # never end a session compliant: stiff at the guided pose first
+            self.hold()
         self._end_session()
         if self._process.is_alive():
             with contextlib.suppress(OSError):  # the process is already gone

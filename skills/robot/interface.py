@@ -97,7 +97,18 @@ class Robot(Protocol):
         ...
 
     def hold(self) -> None:
-        """Stop the current command and hold the current pose."""
+        """Stop the current command and hold the current pose, stiff (guiding ends)."""
+        ...
+
+    def set_guiding(self, on: bool) -> None:
+        """Make the arm compliant for a person to guide it by hand, or stiff again.
+
+        On: no stiffness, only damping (``skills.robot.commands.GUIDE_TRANSLATIONAL_DAMPING``
+        and ``GUIDE_ROTATIONAL_DAMPING``), gravity compensated, no command running; a move or
+        press asked for meanwhile fails at once. Off: the stiffness is back and the arm holds
+        the pose it was guided to (the set-point is the measured pose: nothing jumps).
+        Leaving the backend's ``with`` block, as after Ctrl-C, always ends guiding.
+        """
         ...
 
     def motion(self) -> MotionResult:
