@@ -32,7 +32,7 @@ def teach_in_simulation(cell: Cell, seed: int, folder: Path, force: bool) -> tup
     """
     with taught_robot(cell, seed) as robot:
         frames, sim_s = _capture_views(robot, cell)
-    return _save(cell, frames, "mujoco", seed, folder, force, f"{sim_s:.1f} s simulated")
+    return save_taught(cell, frames, "mujoco", seed, folder, force, f"{sim_s:.1f} s simulated")
 
 
 def teach_on_franka(
@@ -52,7 +52,7 @@ def teach_on_franka(
     with franka_with_camera(cell, host, camera) as robot:
         frames, robot_s = _capture_views(robot, cell)
     made_on = f"franka {host}, camera {camera}"
-    return _save(cell, frames, made_on, 0, folder, force, f"{robot_s:.1f} s on the arm")
+    return save_taught(cell, frames, made_on, 0, folder, force, f"{robot_s:.1f} s on the arm")
 
 
 def _capture_views(robot, cell: Cell) -> tuple[dict, float]:
@@ -64,16 +64,24 @@ def _capture_views(robot, cell: Cell) -> tuple[dict, float]:
     return frames, result.sim_s
 
 
-def _save(cell, frames, made_on, seed, folder, force, took) -> tuple[Path, str]:
-    data = TeachData(
-        cell.name,
-        frames["global"],
-        frames["detailed"],
-        taught_pose("seated", cell, None),
-        made_on,
-        now(),
-        seed,
-    )
+def save_taught(
+    cell: Cell,
+    frames: dict,
+    made_on: str,
+    seed: int,
+    folder: Path,
+    force: bool,
+    took: str,
+    T_seated: np.ndarray | None = None,
+) -> tuple[Path, str]:
+    """Write the teach data of two captured frames (``frames``: global, detailed) and the
+    seat (``T_seated``, base frame; default the cell's nominal one); return (folder, summary).
+
+    Raises:
+        ConfigError: the folder exists and ``force`` is false.
+    """
+    seat = T_seated if T_seated is not None else taught_pose("seated", cell, None)
+    data = TeachData(cell.name, frames["global"], frames["detailed"], seat, made_on, now(), seed)
     saved = save_teach(data, folder, features_picture(data), force)
     t = data.g_x_d[:3, 3] * 1000
     summary = (
@@ -103,10 +111,13 @@ def features_picture(data: TeachData) -> bytes:
     return png.tobytes()
 
 
-def teach_tree():
-    """Return the tree that captures both views (nominal poses on the robot's own measurement)."""
+def teach_tree(views: tuple[str, ...] = ("global", "detailed")):
+    """Return the tree that captures the views in order, ``global`` and ``detailed`` (at the
+    poses of the ``teach`` it is set up with, or the cell's nominal ones), each on the robot's
+    own measurement."""
     nodes = []
-    for view, pose in (("global", "global_view"), ("detailed", "detailed_view")):
+    for view in views:
+        pose = f"{view}_view"
         move = MoveToPose(name=f"go to the {view} view")
         move.setup_ports({"pose": f"/__const_{pose}"})
         capture = TeachCapture(name=f"capture the {view} view")

@@ -4,6 +4,7 @@ cell's nominal poses on the board's nominal pose."""
 from __future__ import annotations
 
 import enum
+from typing import NamedTuple
 
 import numpy as np
 from py_trees.ports import PortInformation
@@ -16,7 +17,16 @@ PoseName = enum.Enum("PoseName", {name: name for name in POSE_NAMES})
 PoseName.__doc__ = "A taught pose a tree may name."
 
 
-def taught_pose(name: str, cell: Cell, teach: TeachData | None) -> np.ndarray:
+class TaughtPoses(NamedTuple):
+    """The three poses before there is teach data (teaching by guiding derives them from the
+    recorded seat), in the base frame; a tree given them as its ``teach`` goes there."""
+
+    T_global: np.ndarray
+    T_detailed: np.ndarray
+    T_seated: np.ndarray
+
+
+def taught_pose(name: str, cell: Cell, teach: TeachData | TaughtPoses | None) -> np.ndarray:
     """Return the 4x4 EE pose called ``name`` (one of :data:`POSE_NAMES`) in the base frame.
 
     Raises:

@@ -45,6 +45,8 @@ GUIDE_LEVER = 0.1  # [m] the hand's span: the same push turns the part by 2 Nm
 GUIDE_SPEED = 0.1  # [m/s] the tool point's speed under that push (ISO 10218-1: <= 0.25 m/s)
 GUIDE_TRANSLATIONAL_DAMPING = GUIDE_PUSH / GUIDE_SPEED  # [N s/m] 200
 GUIDE_ROTATIONAL_DAMPING = GUIDE_TRANSLATIONAL_DAMPING * GUIDE_LEVER**2  # [Nm s/rad] 2
+# [m/s] ISO 10218-1's reduced speed: an arm guided faster (a 50 N shove) goes stiff and holds
+GUIDE_SPEED_LIMIT = 0.25
 
 
 def _guarded(method):
@@ -278,12 +280,14 @@ class ImpedanceCommands:
         On: the running command stops, the stiffness is zero and the damping
         ``GUIDE_TRANSLATIONAL_DAMPING`` [N s/m] and ``GUIDE_ROTATIONAL_DAMPING`` [Nm s/rad];
         gravity stays compensated, so the arm floats and a push of ``GUIDE_PUSH`` moves it at
-        ``GUIDE_SPEED``. The loop's limits are checked only while a move or a press runs, so
-        none applies while guided: the person moves the arm, the damping bounds its speed, and
-        a Franka's own reflexes and safety configuration stay armed. A move or press asked
-        for meanwhile fails at once. Off: the stiffness from before guiding (the cell's) is
-        back, and the arm holds where it is: the set-point is the measured pose, so nothing
-        jumps.
+        ``GUIDE_SPEED``. The loop's limits (force, workspace, speed, joints) are checked only
+        while a move or a press runs: a person guiding the arm pushes on it, takes it where
+        the skill never goes, and the damping bounds its speed. What still applies: the
+        backend watches the measured speed (:meth:`_watch_guiding`, each time it advances)
+        and past ``GUIDE_SPEED_LIMIT`` ends guiding, the arm holding where it is; and a
+        Franka's own reflexes and safety configuration stay armed. A move or press asked for
+        meanwhile fails at once. Off: the stiffness from before guiding (the cell's) is back,
+        and the arm holds where it is: the set-point is the measured pose, so nothing jumps.
         """
         if on == self._guiding:
             return
@@ -299,6 +303,21 @@ class ImpedanceCommands:
             K, D = self._gains_before
             s.K[:], s.D[:] = K, D
         self._guiding = bool(on)
+
+    def _watch_guiding(self) -> None:
+        """End guiding, the arm stiff where it is, if it is guided faster than
+        ``GUIDE_SPEED_LIMIT``; the reason goes to :meth:`stops`."""
+        if not self._guiding:
+            return
+        with self._guard():
+            speed = float(np.linalg.norm(self._loop.twist[:3]))
+        if speed > GUIDE_SPEED_LIMIT:
+            self.hold()
+            self._stops.append(
+                f"guiding stopped: the arm was guided at {speed:.2f} m/s, faster than "
+                f"{GUIDE_SPEED_LIMIT} m/s (ISO 10218-1's reduced speed); it holds there, "
+                "guide it more slowly"
+            )
 
     @property
     def guiding(self) -> bool:

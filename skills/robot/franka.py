@@ -197,6 +197,7 @@ class FrankaRobot(ImpedanceCommands):
                     self._take_event()
                 else:  # the command it ended was stopped already
                     self._loop.ints[servo.Int.EVENT] = servo.NO_EVENT
+        self._watch_guiding()
         if self._fault:
             if self._result.status is MotionStatus.RUNNING:
                 self._failed(self._fault)

@@ -205,6 +205,7 @@ class MujocoRobot(ImpedanceCommands):
         loop.run(*self._run_args, self._noise, n, self.data.time)
         if self._loop.ints[servo.Int.EVENT] != servo.NO_EVENT:
             self._take_event()
+        self._watch_guiding()
 
     def _ensure_noise(self, n: int) -> None:
         # Blocks are drawn in the same order whatever the period, so a seed gives one stream.

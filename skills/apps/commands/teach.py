@@ -2,22 +2,31 @@
 g_x_d, and save the teach data next to the cell (with a picture of the features).
 
 On the simulated cell by default; ``--robot franka --host ADDRESS`` teaches on a Franka with
-its wrist camera (``--camera realsense``, or ``scene`` on franky-sim)."""
+its wrist camera (``--camera realsense``, or ``scene`` on franky-sim). ``--guide`` teaches by
+guiding: the arm goes compliant, the part is guided into its slot by hand (in simulation, by a
+scripted hand) and Enter records the seat; the views are derived from it, shown and confirmed
+(``--yes`` accepts them)."""
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
-from skills.apps.cli import non_negative_int
+from skills.apps.cli import non_negative_int, positive_float
+
+DEFAULT_TIMEOUT = 300.0  # [s] an unanswered prompt ends the guided teach (skills.apps.prompts)
 
 
 def main(argv=None, prog: str | None = None) -> int:
     parser = argparse.ArgumentParser(prog=prog, description=__doc__)
     parser.add_argument("--cell", type=Path, required=True, help="cell YAML file")
     parser.add_argument(
-        "--robot", choices=["mujoco", "franka"], default="mujoco", help="backend (default mujoco)"
+        "--robot",
+        choices=["sim", "mujoco", "franka"],
+        default="sim",
+        help="sim (or mujoco): the simulated cell (default); franka: a Franka FR3 at --host",
     )
     parser.add_argument("--host", help="franka: the robot's FCI address")
     parser.add_argument(
@@ -36,9 +45,28 @@ def main(argv=None, prog: str | None = None) -> int:
     parser.add_argument(
         "--out", type=Path, help="where to write the teach data (default: the cell's teach folder)"
     )
+    parser.add_argument(
+        "--guide",
+        action="store_true",
+        help="teach by guiding: the arm compliant, the part guided into its slot by hand, Enter "
+        "records the seat, the views are derived from it and confirmed",
+    )
+    parser.add_argument("--yes", action="store_true", help="guide: accept every proposal")
+    parser.add_argument(
+        "--timeout",
+        type=positive_float,
+        help=f"guide: longest wait for an answer [s] (default {DEFAULT_TIMEOUT:.0f})",
+    )
+    parser.add_argument(
+        "--json",
+        action="store_true",
+        help="guide: print one JSON object on stdout (text on stderr)",
+    )
     args = parser.parse_args(argv)
     if (args.robot == "franka") != bool(args.host):
         parser.error("--robot franka needs --host ADDRESS, and only it takes --host")
+    if not args.guide and (args.yes or args.json or args.timeout is not None):
+        parser.error("--yes, --timeout and --json are options of --guide")
     # imported once the arguments are good: --help and a bad argument answer at once,
     # without loading MuJoCo and numba
     from skills.apps.cli import load_cell_or_report, note_first_compile, refuse_installed
@@ -58,6 +86,8 @@ def main(argv=None, prog: str | None = None) -> int:
         print(f"error: {folder}: teach data exists; pass --force to replace it", file=sys.stderr)
         return 2
     note_first_compile(real_arm=args.robot == "franka")
+    if args.guide:
+        return _guide(cell, folder, args)
     try:
         from skills.apps.teach import teach_in_simulation, teach_on_franka
         from skills.files import writing
@@ -75,4 +105,60 @@ def main(argv=None, prog: str | None = None) -> int:
         return 1
     print(summary)
     print(f"saved: {saved} (picture: {saved / 'features.png'})")
+    return 0
+
+
+def _pose(T) -> dict:
+    from skills.transforms import matrix_rpy
+
+    return {
+        "xyz": [round(float(v), 5) for v in T[:3, 3]],
+        "rpy_deg": [round(float(v), 3) for v in matrix_rpy(T[:3, :3])],
+    }
+
+
+def _guide(cell, folder: Path, args) -> int:
+    """Teach by guiding; exit 2 with one line on a bad seat, a timeout or a fault (nothing
+    written, the arm holding), 130 on Ctrl-C."""
+    from skills.apps.cli import BAD_INPUT, INTERRUPTED
+    from skills.apps.guided_teach import guide_in_simulation, guide_on_franka
+    from skills.apps.prompts import Prompts
+    from skills.errors import SkillsError
+    from skills.files import writing
+
+    out = sys.stderr if args.json else sys.stdout
+
+    def say(line: str) -> None:
+        print(line, file=out, flush=True)
+
+    timeout = DEFAULT_TIMEOUT if args.timeout is None else args.timeout
+    prompts = Prompts(timeout=timeout, accept=args.yes)
+    try:
+        with writing(folder, "teach data"):
+            if args.robot == "franka":
+                result = guide_on_franka(
+                    cell, args.host, args.camera, folder, args.force, prompts, say
+                )
+            else:
+                result = guide_in_simulation(cell, args.seed, folder, args.force, prompts, say)
+    except KeyboardInterrupt:
+        print("\ninterrupted: nothing taught; the arm holds where it is", file=sys.stderr)
+        return INTERRUPTED
+    except SkillsError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return BAD_INPUT
+    say(result.summary)
+    if result.seat_error_mm is not None:
+        say(f"seat error against the simulator's seated part: {result.seat_error_mm:.3f} mm")
+    say(f"saved: {result.folder} (picture: {result.folder / 'features.png'})")
+    if args.json:
+        error = result.seat_error_mm
+        record = {
+            "seat_error_mm": None if error is None else round(error, 4),
+            "global_view": _pose(result.T_global),
+            "detailed_view": _pose(result.T_detailed),
+            "seat": _pose(result.T_seat),
+            "teach_dir": str(result.folder),
+        }
+        print(json.dumps(record))
     return 0
