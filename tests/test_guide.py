@@ -1,0 +1,376 @@
+"""Teaching by guiding: the compliant mode, the views derived from a seat, the scripted hand,
+the prompts, and the refusals (a bad seat, nobody answering, Ctrl-C), each leaving the arm
+holding and nothing written."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from skills.apps.commands.teach import main as teach_main
+from skills.apps.prompts import Prompts
+from skills.errors import SkillsError
+from skills.robot import commands
+from skills.teach_views import (
+    board_corners,
+    derive_views,
+    inside_image,
+    project,
+    seat_yaw,
+    slot_view_problem,
+)
+from skills.transforms import inverse, pose_matrix, rotvec
+from tests.conftest import ROOT, ideal
+
+SEAT_ERROR_MM = 0.3  # [mm] the recorded seat against the simulator's seated part (the target)
+VIEW_ATOL = 0.001  # [m] a derived view against the shipped cell's
+VIEW_ANGLE = 1.0  # [deg]
+SPEED_RTOL = 0.1  # a push moves the frictionless arm at F / D to this share
+HOLD_ATOL = 5e-4  # [m] drift over half a second of holding after guiding
+GLOBAL_VIEW_ATOL = 0.02  # [m] RAM's derived global view against its shipped one (0.42 m up)
+
+
+def _angle(A: np.ndarray, B: np.ndarray) -> float:
+    return float(np.degrees(np.linalg.norm(rotvec(A[:3, :3] @ B[:3, :3].T))))
+
+
+def _nominal_seat(cell) -> np.ndarray:
+    return cell.board.pose.matrix() @ cell.seated_in_board()
+
+
+# --- the constants --------------------------------------------------------------------------
+
+
+def test_the_guiding_damping_moves_the_arm_at_a_tenth_of_a_metre_a_second_under_20_n():
+    speed = commands.GUIDE_PUSH / commands.GUIDE_TRANSLATIONAL_DAMPING
+    assert speed == pytest.approx(0.1)
+    lever = commands.GUIDE_LEVER
+    turn = commands.GUIDE_PUSH * lever / commands.GUIDE_ROTATIONAL_DAMPING  # [rad/s]
+    assert turn * lever == pytest.approx(0.1)  # the tool point at the lever: no faster
+    assert commands.GUIDE_SPEED < commands.GUIDE_SPEED_LIMIT <= 0.25  # ISO 10218-1
+
+
+# --- the views ------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", ["ram", "ssd"])
+def test_the_detailed_view_from_the_nominal_seat_is_the_shipped_cells(name, request):
+    cell = request.getfixturevalue(f"{name}_cell")
+    board = cell.board.pose.matrix()
+    views = derive_views(cell, _nominal_seat(cell))
+    assert np.allclose(views.board, board, atol=1e-9)
+    shipped = board @ cell.taught.detailed_view.matrix()
+    assert np.linalg.norm(views.detailed[:3, 3] - shipped[:3, 3]) < VIEW_ATOL
+    assert _angle(views.detailed, shipped) < VIEW_ANGLE
+    assert slot_view_problem(cell, views.detailed, board) == ""
+
+
+@pytest.mark.parametrize("name", ["ram", "ssd"])
+def test_the_global_view_looks_down_at_the_whole_board(name, request):
+    cell = request.getfixturevalue(f"{name}_cell")
+    board = cell.board.pose.matrix()
+    seat = _nominal_seat(cell)
+    T = derive_views(cell, seat).global_
+    assert T[:3, 2] @ -board[:3, 2] == pytest.approx(1.0, abs=1e-9)  # EE z down the normal
+    centre = project(cell, T, board[:3, 3][None])[0][0]
+    assert centre == pytest.approx([cell.camera.cx, cell.camera.cy], abs=0.5)  # px
+    assert inside_image(cell, *project(cell, T, board_corners(cell, board)), 0.1)
+    box = cell.safety.workspace
+    assert np.all(T[:3, 3] > box.low) and np.all(T[:3, 3] < box.high)
+    # the hand turned as at the seat: the shortest wrist turn between the views
+    assert seat_yaw(board, T) == pytest.approx(seat_yaw(board, seat), abs=1e-6)
+
+
+def test_rams_global_view_is_near_the_shipped_one(ram_cell):
+    board = ram_cell.board.pose.matrix()
+    T = derive_views(ram_cell, _nominal_seat(ram_cell)).global_
+    shipped = board @ ram_cell.taught.global_view.matrix()
+    assert np.linalg.norm(T[:3, 3] - shipped[:3, 3]) < GLOBAL_VIEW_ATOL
+    assert _angle(T, shipped) < VIEW_ANGLE
+
+
+def test_the_views_follow_the_seat_wherever_the_board_is(ram_cell):
+    moved = pose_matrix((0.03, -0.02, 0.0), (0, 0, 10)) @ _nominal_seat(ram_cell)
+    views = derive_views(ram_cell, moved)
+    nominal = derive_views(ram_cell, _nominal_seat(ram_cell))
+    for a, b in ((views.detailed, nominal.detailed), (views.global_, nominal.global_)):
+        local = inverse(views.board) @ a
+        assert np.allclose(local, inverse(nominal.board) @ b, atol=1e-6)
+
+
+def test_a_camera_that_does_not_see_the_slot_is_named(ram_cell):
+    import dataclasses
+
+    from skills.cell import Pose
+
+    away = dataclasses.replace(ram_cell.camera, mount=Pose((0.065, 0.0, -0.09), (0, -90, 0)))
+    cell = dataclasses.replace(ram_cell, camera=away)
+    seat = _nominal_seat(cell)
+    with pytest.raises(SkillsError, match="the slot would not be in the camera's image"):
+        derive_views(cell, seat)
+
+
+# --- the checks on a seat, on a robot that only presses -----------------------------------
+
+
+class _PressingRobot:
+    """Presses and reports a given outcome; holds."""
+
+    def __init__(self, reason: str, travel: float):
+        from skills.robot.interface import MotionResult, MotionStatus
+
+        self.result = MotionResult("press", MotionStatus.SUCCEEDED, reason, 0.1, travel)
+        self.held = 0
+
+    def press(self, force, max_travel, duration):
+        self.asked = (force, max_travel, duration)
+
+    def motion(self):
+        return self.result
+
+    def state(self):
+        from types import SimpleNamespace
+
+        return SimpleNamespace(time=0.0)
+
+    def advance(self, period):
+        pass
+
+    def hold(self):
+        self.held += 1
+
+
+def test_a_seat_that_gives_way_when_pressed_is_refused(ram_cell):
+    from skills.apps.guided_teach import check_seat
+
+    robot = _PressingRobot("travel", 0.001)
+    with pytest.raises(SkillsError, match="^no resistance when pressed: the part moved 1.0 mm"):
+        check_seat(robot, ram_cell, _nominal_seat(ram_cell))
+    force, travel, _ = robot.asked
+    assert force == ram_cell.press.force
+    assert travel == pytest.approx(ram_cell.slot.depth - ram_cell.slot.success_depth)
+    assert robot.held  # left holding
+
+
+def test_a_seat_far_from_the_slots_depth_is_refused(ram_cell):
+    from skills.apps.guided_teach import check_seat
+
+    above = _nominal_seat(ram_cell) @ pose_matrix((0, 0, -0.008))  # 8 mm short, on something
+    with pytest.raises(SkillsError, match="8.0 mm short of the slot's seat along the insertion"):
+        check_seat(_PressingRobot("force", 0.0), ram_cell, above)
+    assert check_seat(_PressingRobot("force", 0.0001), ram_cell, _nominal_seat(ram_cell)) == 0.0001
+
+
+# --- the prompts ----------------------------------------------------------------------------
+
+
+def test_prompts_read_lines_and_accept_gives_the_default():
+    out = io.StringIO()
+    prompts = Prompts(io.StringIO("\nY\n"), out, timeout=5.0)
+    assert prompts.ask("first?") == ""
+    assert prompts.ask("second?") == "y"
+    assert out.getvalue() == "first?\nsecond?\n"
+    with pytest.raises(SkillsError, match="the input ended before an answer.*pass --yes"):
+        prompts.ask("third?")
+    assert Prompts(io.StringIO(""), io.StringIO(), accept=True).ask("anything?") == ""
+
+
+def test_an_unanswered_prompt_times_out_and_keeps_the_robot_watched():
+    read, write = os.pipe()  # nobody writes, nobody closes: no answer, no end
+    stream = open(read)  # noqa: SIM115 (closed once its reader has seen the end)
+    calls = []
+    try:
+        prompts = Prompts(stream, io.StringIO(), timeout=0.2)
+        start = time.monotonic()
+        with pytest.raises(SkillsError, match="nobody answered within 0 s.*--timeout S"):
+            prompts.ask("well?", idle=lambda: calls.append(1))
+        assert time.monotonic() - start < 2.0
+    finally:
+        os.close(write)  # the end: the reader thread returns
+        prompts._reader.join(5.0)
+        stream.close()
+    assert calls  # the robot was looked at while waiting
+
+
+@pytest.mark.parametrize("option", [["--yes"], ["--json"], ["--timeout", "5"]])
+def test_the_guide_options_need_guide(option, capsys):
+    with pytest.raises(SystemExit) as exc:
+        teach_main(["--cell", "cells/ram.yaml", *option])
+    assert exc.value.code == 2
+    assert "are options of --guide" in capsys.readouterr().err
+
+
+# --- in simulation --------------------------------------------------------------------------
+
+
+@pytest.mark.sim
+def test_a_push_moves_the_compliant_arm_at_force_over_damping_and_off_it_holds(ram_cell):
+    from skills.robot.interface import MotionStatus
+    from skills.robot.mujoco import MujocoRobot
+
+    cell = ideal(ram_cell, friction=0.0)
+    with MujocoRobot(cell, np.random.default_rng(0)) as robot:
+        K = robot._loop.K.copy()
+        robot.set_guiding(True)
+        assert robot.guiding and not robot._loop.K.any()
+        robot.move_relative(np.array([0.01, 0, 0, 0, 0, 0]))
+        assert robot.motion().status is MotionStatus.FAILED
+        assert "being guided by hand" in robot.motion().reason
+        with pytest.raises(SkillsError, match="being guided"):
+            robot.set_stiffness(1000.0, 100.0)
+        hand = robot.model.body("hand").id
+        push = 10.0  # [N] along base x, at the tool point
+        for _ in range(60):
+            tcp = robot.data.site("tcp").xpos
+            robot.data.xfrc_applied[hand, :3] = (push, 0.0, 0.0)
+            robot.data.xfrc_applied[hand, 3:] = np.cross(tcp - robot.data.xipos[hand], (push, 0, 0))
+            robot.advance(0.01)
+        speed = robot.state().twist_ee_in_base[0]
+        assert speed == pytest.approx(push / commands.GUIDE_TRANSLATIONAL_DAMPING, rel=SPEED_RTOL)
+        robot.data.xfrc_applied[hand] = 0.0
+        robot.set_guiding(False)
+        assert np.array_equal(robot._loop.K, K)
+        assert np.allclose(robot._loop.T_sp, robot.state().pose_ee_in_base)  # no jump
+        robot.advance(0.3)  # the push's momentum spent
+        held = robot.state().pose_ee_in_base[:3, 3]
+        robot.advance(0.5)
+        assert np.linalg.norm(robot.state().pose_ee_in_base[:3, 3] - held) < HOLD_ATOL
+
+
+@pytest.mark.sim
+def test_an_arm_guided_too_fast_goes_stiff_and_says_why(ram_cell):
+    from skills.robot.mujoco import MujocoRobot
+
+    with MujocoRobot(ideal(ram_cell), np.random.default_rng(0)) as robot:
+        robot.set_guiding(True)
+        hand = robot.model.body("hand").id
+        for _ in range(100):
+            robot.data.xfrc_applied[hand, :3] = (0.0, 80.0, 0.0)  # a shove: 0.4 m/s
+            robot.advance(0.01)
+            if not robot.guiding:
+                break
+        robot.data.xfrc_applied[hand] = 0.0
+        assert not robot.guiding
+        assert robot.stops()[-1].startswith("guiding stopped: the arm was guided at 0.2")
+        assert "faster than 0.25 m/s (ISO 10218-1's reduced speed)" in robot.stops()[-1]
+
+
+def _guide_json(capsys, argv) -> tuple[int, dict | None, str]:
+    code = teach_main(argv)
+    out, err = capsys.readouterr()
+    return code, (json.loads(out) if out.strip() else None), err
+
+
+@pytest.mark.sim
+@pytest.mark.parametrize("name", ["ram", "ssd"])
+def test_the_scripted_hand_seats_the_part_and_the_seat_is_recorded(name, tmp_path, capsys):
+    folder = tmp_path / name
+    argv = ["--cell", f"cells/{name}.yaml", "--guide", "--yes", "--json", "--out", str(folder)]
+    code, result, err = _guide_json(capsys, argv)
+    assert code == 0, err
+    assert set(result) == {"seat_error_mm", "global_view", "detailed_view", "seat", "teach_dir"}
+    assert result["seat_error_mm"] <= SEAT_ERROR_MM
+    assert "guiding: lowering the part into its slot" in err  # the progress lines, on stderr
+    taught = json.loads((folder / "teach.json").read_text())
+    seat = np.array(taught["T_seated"])
+    assert seat[:3, 3] == pytest.approx(result["seat"]["xyz"], abs=1e-5)
+    assert (folder / "features.png").exists()
+
+
+@pytest.mark.sim
+def test_the_prompts_drive_the_guided_teach_and_a_no_writes_nothing(tmp_path, capsys, monkeypatch):
+    folder = tmp_path / "ram"
+    argv = ["--cell", "cells/ram.yaml", "--guide", "--out", str(folder)]
+    monkeypatch.setattr(sys, "stdin", io.StringIO("\nmaybe\nn\n"))
+    assert teach_main(argv) == 2
+    out, err = capsys.readouterr()
+    assert "press Enter to record the seat" in err
+    assert "Teach these views (what they show: " in err
+    assert "answer y or n, not 'maybe'" in out
+    assert err.strip().splitlines()[-1] == (
+        "error: nothing taught: the views were declined; the arm holds there"
+    )
+    assert not folder.exists()
+
+
+@pytest.mark.sim
+def test_a_part_held_above_its_slot_is_refused_and_the_arm_holds(ram_cell):
+    from skills.apps.guided_teach import ScriptedHand, teach_by_guiding
+    from skills.robot.mujoco import taught_robot
+
+    lines = []
+    with taught_robot(ram_cell, 0) as robot:
+        hand = ScriptedHand(robot, lines.append, goal_height=0.01)  # 10 mm over the opening
+        with pytest.raises(SkillsError, match="^no resistance when pressed: the part moved 1.0"):
+            teach_by_guiding(robot, ram_cell, hand, Prompts(accept=True), lines.append)
+        assert not robot.guiding
+        assert np.array_equal(robot._loop.K[:3], [ram_cell.controller.translational_stiffness] * 3)
+        assert not robot.data.xfrc_applied.any()  # the hand let go
+        held = robot.state().pose_ee_in_base[:3, 3]
+        robot.advance(0.5)
+        assert np.linalg.norm(robot.state().pose_ee_in_base[:3, 3] - held) < HOLD_ATOL
+        assert robot.truth().inserted_depth < 0  # it never went in
+
+
+@pytest.mark.sim
+def test_ctrl_c_while_guiding_leaves_the_arm_holding(ram_cell, monkeypatch):
+    from skills.apps.guided_teach import ScriptedHand, teach_by_guiding
+    from skills.robot.mujoco import taught_robot
+
+    with taught_robot(ram_cell, 0) as robot:
+        advance = robot.advance
+        calls = []
+
+        def interrupted(period):
+            calls.append(period)
+            if len(calls) == 100:  # a second into guiding
+                raise KeyboardInterrupt
+            advance(period)
+
+        monkeypatch.setattr(robot, "advance", interrupted)
+        hand = ScriptedHand(robot, lambda line: None)
+        with pytest.raises(KeyboardInterrupt):
+            teach_by_guiding(robot, ram_cell, hand, Prompts(accept=True), lambda line: None)
+        monkeypatch.setattr(robot, "advance", advance)
+        assert not robot.guiding
+        assert not robot.data.xfrc_applied.any()
+        robot.advance(0.3)
+        held = robot.state().pose_ee_in_base[:3, 3]
+        robot.advance(0.5)
+        assert np.linalg.norm(robot.state().pose_ee_in_base[:3, 3] - held) < HOLD_ATOL
+
+
+@pytest.mark.sim
+def test_ctrl_c_at_a_prompt_exits_130_and_writes_nothing(tmp_path):
+    folder = tmp_path / "ram"
+    argv = [sys.executable, "tools/teach.py", "--cell", "cells/ram.yaml", "--guide"]
+    proc = subprocess.Popen(
+        [*argv, "--out", str(folder)],
+        cwd=ROOT,
+        stdin=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        stdout=subprocess.DEVNULL,
+        text=True,
+    )
+    try:
+        err = ""
+        while "press Enter to record the seat" not in err:
+            line = proc.stderr.readline()
+            assert line, f"the tool ended early: {err}"
+            err += line
+        proc.send_signal(signal.SIGINT)
+        rest = proc.communicate(timeout=60)[1]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130
+    assert rest.strip().splitlines()[-1] == "interrupted: nothing taught; the arm holds where it is"
+    assert not folder.exists()
