@@ -1,4 +1,5 @@
-"""Teaching: run the teach tree on the MuJoCo cell or on a Franka, and save what it captured."""
+"""Teaching: run the teach tree on the MuJoCo cell or on a Franka, and save what it captured
+(teaching by guiding, the seat recorded by the robot, is :mod:`skills.apps.guided_teach`)."""
 
 from __future__ import annotations
 
@@ -24,8 +25,8 @@ def teach_in_simulation(cell: Cell, seed: int, folder: Path, force: bool) -> tup
 
     Returns (folder, summary).
 
-    The seated pose is the cell's nominal one: in simulation nobody guides the arm into the
-    slot, while on a real robot the integrator does and the robot records it.
+    The seated pose is the cell's nominal one; teaching by guiding
+    (:mod:`skills.apps.guided_teach`) records it from the robot's state instead.
 
     Raises:
         SkillsError: a view could not be captured (the reason says why).
