@@ -374,3 +374,36 @@ def test_ctrl_c_at_a_prompt_exits_130_and_writes_nothing(tmp_path):
     assert proc.returncode == 130
     assert rest.strip().splitlines()[-1] == "interrupted: nothing taught; the arm holds where it is"
     assert not folder.exists()
+
+
+@pytest.mark.sim
+def test_a_global_view_guided_to_by_hand_replaces_the_derived_one(ram_cell):
+    from skills.apps.guided_teach import ScriptedHand, teach_by_guiding
+    from skills.robot.mujoco import taught_robot
+    from skills.teach_views import derive_views
+
+    class ViewGuidingHand(ScriptedHand):
+        """The scripted hand, and a person who then pushes the arm 1-2 cm along base y."""
+
+        can_guide_views = True
+
+        def guide_view(self, robot, prompts, idle):
+            hand = robot.model.body("hand").id
+            for _ in range(30):
+                robot.data.xfrc_applied[hand, :3] = (0.0, 10.0, 0.0)
+                robot.advance(0.01)
+            robot.data.xfrc_applied[hand] = 0.0
+            robot.advance(0.2)
+            prompts.ask("Enter when there")
+
+    lines = []
+    answers = io.StringIO("\ng\n\ny\n")  # record; guide a better view; there; teach them
+    with taught_robot(ram_cell, 0) as robot:
+        hand = ViewGuidingHand(robot, lines.append)
+        guided = teach_by_guiding(
+            robot, ram_cell, hand, Prompts(answers, io.StringIO()), lines.append
+        )
+    derived = derive_views(ram_cell, guided.T_seat).global_
+    moved = guided.frames["global"].pose_ee_in_base[:3, 3] - derived[:3, 3]
+    assert 0.005 < moved[1] < 0.03  # [m] where the hand took it, not the derived view
+    assert abs(moved[0]) < 0.005

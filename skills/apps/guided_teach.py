@@ -180,17 +180,15 @@ def check_seat(robot, cell: Cell, T_seat: np.ndarray) -> float:
     robot.press(force, limit, cell.press.duration)
     result = _wait(robot, cell.press.duration + 1.0)
     robot.hold()
-    if result.reason != "force":
-        what = (
-            "no resistance when pressed"
-            if result.reason in ("travel", "timeout")
-            else f"the press stopped ({result.reason})"
-        )
+    if result.reason in ("travel", "timeout"):  # it gave way, or never pushed back firmly
         raise SkillsError(
-            f"{what}: the part moved {result.travel * 1000:.1f} mm under a {force:.0f} N push "
-            f"along the insertion axis (a seated part stops within {limit * 1000:.1f} mm): "
-            "the part is not in its slot; guide it fully in and record again"
+            f"no resistance when pressed: the part moved {result.travel * 1000:.1f} mm under a "
+            f"{force:.0f} N push along the insertion axis (a seated part stops within "
+            f"{limit * 1000:.1f} mm): the part is not in its slot; guide it fully in and "
+            "record again"
         )
+    if result.reason != "force":
+        raise SkillsError(f"the press on the recorded seat was stopped: {result.reason}")
     problem = seat_depth_problem(cell, T_seat)
     if problem:
         raise SkillsError(problem)
@@ -247,18 +245,23 @@ def confirm_views(robot, cell, hand, prompts, say, frames, poses, board) -> dict
             if answer in DECLINE:
                 raise SkillsError("nothing taught: the views were declined; the arm holds there")
             if answer == "g" and hand.can_guide_views:
-                robot.set_guiding(True)
-                try:
-                    hand.guide_view(robot, prompts, watcher(robot))
-                finally:
-                    robot.hold()
-                here = poses._replace(T_global=robot.state().pose_ee_in_base.copy())
-                frames = {**frames, **capture(robot, cell, here, ("global",))}
+                frames = {**frames, **_guided_global_view(robot, cell, hand, prompts, poses)}
                 continue
             say(f"answer y or n{' or g' if guide else ''}, not {answer!r}")
     finally:
         if preview is not None:
             shutil.rmtree(preview, ignore_errors=True)
+
+
+def _guided_global_view(robot, cell, hand, prompts, poses: TaughtPoses) -> dict:
+    """Let the person guide the arm to a global view of their own; capture it there."""
+    robot.set_guiding(True)
+    try:
+        hand.guide_view(robot, prompts, watcher(robot))
+    finally:
+        robot.hold()
+    here = poses._replace(T_global=robot.state().pose_ee_in_base.copy())
+    return capture(robot, cell, here, ("global",))
 
 
 def teach_by_guiding(
