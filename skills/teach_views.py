@@ -7,9 +7,11 @@ place on the board (the board's drawing, ``board.slot_pose``) the board's. From 
   depth and ``taught.approach_height``, the part's edge that far over the opening; the slot
   must be in the camera's image from there;
 - the **global view**: the camera's optical axis on the board's centre, EE z down the board's
-  normal, the whole board in the image with a margin, the hand turned as little from the seat
-  as the arm allows (inverse kinematics within the joints' margins) and the tool point inside
-  ``safety.workspace``.
+  normal, the whole board in the image with a margin, within the arm's reach (inverse
+  kinematics within the joints' margins), the hand turned about the normal by whole steps
+  from the seat's turn to where the view keeps the most room inside ``safety.workspace``
+  wherever the board may have moved (``board.randomisation``): the visual servo takes the
+  camera back to this view of the board, wherever the board is.
 
 Pure functions of the cell and poses (base frame), on the robot's own camera model
 (``camera:`` intrinsics and ``camera.mount``), never the simulator's.
@@ -31,11 +33,12 @@ VIEW_MARGIN = 0.1  # the board's corners this share of the image's size inside i
 NEAREST_VIEW = 0.2  # [m] the camera no nearer the board's centre than this, along its axis
 FARTHEST_VIEW = 1.5  # [m] nor farther
 VIEW_STEP = 0.005  # [m] the distances tried in between
-YAW_STEP = 15.0  # [deg] the global view's turns about the board's normal tried, nearest first
-YAW_RANGE = 45.0  # [deg] at most this far from the seat's turn
+YAW_STEP = 15.0  # [deg] the global view's turns about the board's normal tried
+YAW_RANGE = 45.0  # [deg] at most this far from the seat's turn (the wrist's turn between views)
 # [rad] each joint this much further inside its range than safety.joint_margin at the global
 # view: room for the visual servo to follow a board that has moved
 VIEW_JOINT_ROOM = 0.2
+ROOM_ATOL = 0.001  # [m] a turn with no more room than this over a smaller one does not win
 FLIP = np.diag([1.0, -1.0, -1.0])  # EE z down a frame's -z: 180 deg about its x
 
 
@@ -151,13 +154,31 @@ def seat_yaw(T_board: np.ndarray, T_seat: np.ndarray) -> float:
     return float(np.degrees(np.arctan2(x[1], x[0])))
 
 
+def room_on_moved_boards(cell: Cell, T_board: np.ndarray, T_view: np.ndarray) -> float:
+    """Return how far inside ``safety.workspace`` [m] the view stays (negative: outside) with
+    the board moved to each corner of ``board.randomisation`` (x, y and turn at their ends):
+    where the visual servo takes the arm for a board that has moved."""
+    r, box = cell.board.randomisation, cell.safety.workspace
+    local = inverse(T_board) @ T_view
+    room = np.inf
+    for dx in (-r.xy, r.xy):
+        for dy in (-r.xy, r.xy):
+            for yaw in (-r.yaw_deg, r.yaw_deg):
+                moved = pose_matrix((dx, dy, 0.0)) @ T_board @ pose_matrix((0, 0, 0), (0, 0, yaw))
+                p = (moved @ local)[:3, 3]
+                room = min(room, float(np.min(np.r_[p - box.low, np.asarray(box.high) - p])))
+    return room
+
+
 def global_view(
     cell: Cell, T_board: np.ndarray, T_seat: np.ndarray, arm: ArmModel | None = None
 ) -> np.ndarray:
     """Return the global view for a board at ``T_board`` and a seat at ``T_seat``.
 
-    The hand turned as at the seat if the arm reaches that view, else the nearest turn in
-    ``YAW_STEP`` steps up to ``YAW_RANGE`` either way that it reaches.
+    Of the views that show the whole board and that the arm reaches, the hand turned from its
+    turn at the seat by whole ``YAW_STEP`` steps up to ``YAW_RANGE`` either way, the one with
+    the most room on moved boards (:func:`room_on_moved_boards`); the smaller turn of two as
+    good.
 
     Args:
         arm: the arm's model (:class:`skills.control.model.ArmModel`) for the inverse
@@ -170,22 +191,27 @@ def global_view(
     yaw0 = seat_yaw(T_board, T_seat)
     steps = int(YAW_RANGE // YAW_STEP)
     turns = [0.0] + [sign * k * YAW_STEP for k in range(1, steps + 1) for sign in (1, -1)]
-    reasons = []
-    for turn in turns:
+    best, best_room, reasons = None, -np.inf, []
+    for turn in turns:  # smallest turns first: a later one must have more room to win
         T = nearest_whole_board(cell, T_board, yaw0 + turn)
         problem = (
             "the board does not fit the image"
             if T is None
             else reach_problem(cell, T, arm, VIEW_JOINT_ROOM)
         )
-        if not problem:
-            return T
-        reasons.append(f"{yaw0 + turn:.0f} deg: {problem}")
-    raise SkillsError(
-        "no global view shows the whole board within the arm's reach ("
-        + "; ".join(reasons[:3])
-        + "): guide the arm to a view yourself"
-    )
+        if problem:
+            reasons.append(f"{yaw0 + turn:.0f} deg: {problem}")
+            continue
+        room = room_on_moved_boards(cell, T_board, T)
+        if room > best_room + ROOM_ATOL:
+            best, best_room = T, room
+    if best is None:
+        raise SkillsError(
+            "no global view shows the whole board within the arm's reach ("
+            + "; ".join(reasons[:3])
+            + "): guide the arm to a view yourself"
+        )
+    return best
 
 
 def reach_problem(cell: Cell, T: np.ndarray, arm: ArmModel, room: float = 0.0) -> str:

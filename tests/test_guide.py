@@ -20,10 +20,14 @@ from skills.apps.prompts import Prompts
 from skills.errors import SkillsError
 from skills.robot import commands
 from skills.teach_views import (
+    YAW_RANGE,
+    YAW_STEP,
     board_corners,
     derive_views,
     inside_image,
+    nearest_whole_board,
     project,
+    room_on_moved_boards,
     seat_yaw,
     slot_view_problem,
 )
@@ -85,16 +89,30 @@ def test_the_global_view_looks_down_at_the_whole_board(name, request):
     assert inside_image(cell, *project(cell, T, board_corners(cell, board)), 0.1)
     box = cell.safety.workspace
     assert np.all(T[:3, 3] > box.low) and np.all(T[:3, 3] < box.high)
-    # the hand turned as at the seat: the shortest wrist turn between the views
-    assert seat_yaw(board, T) == pytest.approx(seat_yaw(board, seat), abs=1e-6)
+    # the hand turned from the seat by whole steps, to no less room on moved boards
+    turn = seat_yaw(board, T) - seat_yaw(board, seat)
+    assert turn / YAW_STEP == pytest.approx(round(turn / YAW_STEP), abs=1e-6)
+    assert abs(turn) <= YAW_RANGE
+    as_at_seat = nearest_whole_board(cell, board, seat_yaw(board, seat))
+    assert room_on_moved_boards(cell, board, T) >= room_on_moved_boards(cell, board, as_at_seat)
+    assert room_on_moved_boards(cell, board, T) > 0  # inside the workspace wherever the board is
 
 
-def test_rams_global_view_is_near_the_shipped_one(ram_cell):
-    board = ram_cell.board.pose.matrix()
+def test_the_global_views_against_the_shipped_ones(ram_cell, ssd_cell):
+    """RAM's is the shipped one 16 mm lower (the board fits the image with its margin there);
+    the SSD's is turned 15 deg further than the shipped one (-135 deg, not -120, in the
+    board's frame: the most room in the workspace on a moved board of the turns from the
+    seat's -90 deg in 15 deg steps) and 66 mm higher (the board's diagonal then spans the
+    image; the shipped view leaves its corners 25 px from the edge, inside the 10 % margin)."""
+    ram_board = ram_cell.board.pose.matrix()
     T = derive_views(ram_cell, _nominal_seat(ram_cell)).global_
-    shipped = board @ ram_cell.taught.global_view.matrix()
+    shipped = ram_board @ ram_cell.taught.global_view.matrix()
     assert np.linalg.norm(T[:3, 3] - shipped[:3, 3]) < GLOBAL_VIEW_ATOL
     assert _angle(T, shipped) < VIEW_ANGLE
+    ssd_board = ssd_cell.board.pose.matrix()
+    T = derive_views(ssd_cell, _nominal_seat(ssd_cell)).global_
+    shipped = ssd_board @ ssd_cell.taught.global_view.matrix()
+    assert _angle(T, shipped) == pytest.approx(YAW_STEP, abs=VIEW_ANGLE)
 
 
 def test_the_views_follow_the_seat_wherever_the_board_is(ram_cell):
