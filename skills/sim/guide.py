@@ -7,9 +7,9 @@ between short chunks of the robot's own loop, low-passed to a few hertz and neve
 a firm push. What teaching records comes only from the robot's own state, never from here.
 
 Phases (:class:`Phase`): ``OVER`` (the part's edge pulled to a point above the opening, on the
-slot's axis, turned to it) -> ``IN`` (lowered along the axis, pushed onto the floor) ->
-``SETTLED`` (still, turned to the slot's axis; the push held until
-:meth:`ScriptedGuide.release`).
+slot's axis, turned to it) -> ``IN`` (lowered along the axis) -> ``PRESS`` (pushed onto the
+floor) -> ``CENTRE`` (the push eased, the part lined up with the slot's axis) -> ``SETTLED``
+(still; the push held until :meth:`ScriptedGuide.release`).
 """
 
 from __future__ import annotations
@@ -30,7 +30,9 @@ MAX_MOMENT = 2.0
 POSITION_GAIN = 1000.0  # [N/m] 20 N at 2 cm off: with the arm's 200 N s/m, a 0.2 s response
 # A person keeps correcting what is left (an integral) once the push is below its limit: the
 # arm's joint friction and its gravity model's error hold a small push back.
-POSITION_INTEGRAL = 2000.0  # [N/(m s)] across the axis: 0.1 mm off adds 0.2 N each second
+# [N/(m s)] across the slot's axis (along it too if the eased part lifts off the floor): 0.1 mm
+# off adds 0.2 N each second
+POSITION_INTEGRAL = 2000.0
 INTEGRAL_LIMIT = 10.0  # [N] what the integral may add, either way
 ROTATION_GAIN = 20.0  # [Nm/rad] with the arm's 2 Nm s/rad, a 0.1 s response
 ROTATION_INTEGRAL = 20.0  # [Nm/(rad s)]
@@ -43,14 +45,20 @@ OVER_HEIGHT = 0.02  # [m] the edge is first brought this far above the opening
 MARGIN = 0.5
 LINED_UP = 1.5
 LOWERING_SPEED = 0.005  # [m/s] the aim moves down the axis this fast, as a careful hand does
-PUSH_BELOW = 0.005  # [m] the aim ends this far below the floor: pushed onto it with 5 N
-# [m] settled, the part is held in its slot turned to its axis closely enough that the tool
-# point is this near its seat (a card can rock in its slot by clearance / depth)
+PUSH_BELOW = 0.005  # [m] the aim this far below the floor: the part pushed onto it with 5 N
+FLOOR_ATOL = 0.00005  # [m] the edge this near the floor is on it
+# [m] then the aim this far below it: pressed with 1 N, the part slides on the floor and
+# between the walls in small steps (under 5 N its friction held it, and then it slipped
+# across the whole play at once)
+EASE_BELOW = 0.001
+# [m] settled, the part's edge is this near the slot's axis, and the part turned to it closely
+# enough that the tool point is this near its seat (a card can rock in its slot by clearance
+# over depth, and slide along it by its end play): a person sees it sits off and nudges it
 SEAT_ATOL = 0.0001
 STILL = 0.001  # [m/s] the edge this slow ...
-STILL_FOR = 0.3  # [s] ... for this long, once lowered, is settled
-PROGRESS_EVERY = 2.0  # [s] of robot time between two lines saying how far the part is
-TIMEOUT = 60.0  # [s] of robot time
+STILL_FOR = 0.3  # [s] ... for this long, lined up (and on the floor), is settled
+PROGRESS_EVERY = 5.0  # [s] of robot time between two lines saying how far the part is
+TIMEOUT = 240.0  # [s] of robot time (the SSD settles in 60-120 s: the centring is slow)
 
 
 def tolerances(cell) -> tuple[np.ndarray, np.ndarray]:
@@ -77,6 +85,8 @@ class Phase(enum.Enum):
 
     OVER = "bringing the part over its slot"
     IN = "lowering the part into its slot"
+    PRESS = "pressing the part onto the slot's floor"
+    CENTRE = "easing off and lining the part up in its slot"
     SETTLED = "the part has settled; holding it there"
 
 
@@ -102,8 +112,10 @@ class ScriptedGuide:
         self.say = say
         floor = -self.cell.slot.depth
         self.goal_height = floor if goal_height is None else float(goal_height)
+        self._onto_floor = self.goal_height <= floor
         # onto the floor the hand pushes past it; anywhere else it stops there
-        self._lowest = self.goal_height - (PUSH_BELOW if self.goal_height <= floor else 0.0)
+        self._lowest = self.goal_height - (PUSH_BELOW if self._onto_floor else 0.0)
+        self._height = OVER_HEIGHT  # the aim: the edge's goal along the slot's axis
         self._hand = robot.model.body("hand").id
         self._wrench = np.zeros(6)  # the low-passed push, world frame, at the tool point
         self._integral = np.zeros(6)
@@ -127,12 +139,13 @@ class ScriptedGuide:
 
     # --- the push --------------------------------------------------------------------------
 
-    def _push(self, aim: np.ndarray, edge: np.ndarray, tcp: np.ndarray, R: np.ndarray, slot):
+    def _push(self, aim, edge, tcp, R, slot, lifted: bool = False):
         """Update the push towards ``aim`` (the edge's goal point) and the slot's orientation,
-        low-passed and limited; write it on the hand body."""
+        low-passed and limited; write it on the hand body. The integral corrects across the
+        slot's axis, and along it too once the eased part has ``lifted`` off the floor."""
         axis = slot[:3, 2]
         error = aim - edge
-        across = error - axis * (axis @ error)  # the integral corrects across the axis only
+        across = error if lifted else error - axis * (axis @ error)
         R_goal = slot[:3, :3] @ np.diag([1.0, -1.0, -1.0])  # EE z down the slot's axis
         turn = rotvec(R_goal @ R.T)
         if np.linalg.norm(POSITION_GAIN * error) < MAX_FORCE:
@@ -168,26 +181,22 @@ class ScriptedGuide:
         """
         robot = self.robot
         start = robot.state().time
-        height = OVER_HEIGHT  # the aim: the edge's goal along the slot's axis, over the opening
         still_since, previous, said = None, None, start
         self.say(f"guiding: {self.phase.value}")
         while robot.state().time - start < timeout:
             slot, edge, tcp, R = self._seen()
-            off, angle = self._push(slot[:3, 3] + slot[:3, 2] * height, edge, tcp, R, slot)
+            depth = float(slot[:3, 2] @ (slot[:3, 3] - edge))  # the edge below the opening
+            on_floor = depth >= self.cell.slot.depth - FLOOR_ATOL
+            lifted = self.phase is Phase.CENTRE and self._onto_floor and not on_floor
+            aim = slot[:3, 3] + slot[:3, 2] * self._height
+            off, angle = self._push(aim, edge, tcp, R, slot, lifted)
             speed = np.inf if previous is None else float(np.linalg.norm(edge - previous)) / CHUNK
             previous = edge
             now = robot.state().time
             if now >= said + PROGRESS_EVERY:
                 said = now
                 self.say(f"guiding: {self.phase.value}, {_where(slot, edge)}")
-            if self.phase is Phase.OVER:
-                if self._lined_up(off, angle, 1.0) and speed < STILL:
-                    self._next(Phase.IN)
-            elif height > self._lowest:
-                in_opening = slot[:3, 2] @ (edge - slot[:3, 3]) < 0
-                if in_opening or self._lined_up(off, angle, LINED_UP):
-                    height = max(self._lowest, height - LOWERING_SPEED * CHUNK)
-            elif speed < STILL and np.all(angle <= self._seated_angle):
+            if self._step(off, angle, speed, depth):
                 still_since = now if still_since is None else still_since
                 if now - still_since >= STILL_FOR:
                     self._next(Phase.SETTLED)
@@ -199,6 +208,32 @@ class ScriptedGuide:
             f"the simulated hand did not settle the part within {timeout:.0f} s of robot time "
             f"({self.phase.value})"
         )
+
+    def _step(self, off: np.ndarray, angle: np.ndarray, speed: float, depth: float) -> bool:
+        """Move on the phase and the aim (``_height``); return whether the part is where the
+        hand leaves it: still, on the slot's axis and turned to it (and on the floor)."""
+        on_floor = depth >= self.cell.slot.depth - FLOOR_ATOL
+        if self.phase is Phase.OVER:
+            if self._lined_up(off, angle, 1.0) and speed < STILL:
+                self._next(Phase.IN)
+        elif self.phase is Phase.IN:
+            if depth > 0 or self._lined_up(off, angle, LINED_UP):  # in the opening: walls hold it
+                self._height = max(self._lowest, self._height - LOWERING_SPEED * CHUNK)
+            if self._height <= self._lowest:
+                self._next(Phase.PRESS if self._onto_floor else Phase.CENTRE)
+        elif self.phase is Phase.PRESS:
+            if on_floor:
+                self._height = -self.cell.slot.depth - EASE_BELOW
+                self._next(Phase.CENTRE)
+        else:
+            floor_ok = on_floor or not self._onto_floor
+            return floor_ok and speed < STILL and self._centred(off, angle)
+        return False
+
+    def _centred(self, offset: np.ndarray, angle: np.ndarray) -> bool:
+        """In its slot, the part's edge on the slot's axis and turned to it closely enough
+        that the tool point is within ``SEAT_ATOL`` of its seat."""
+        return bool(np.all(offset <= SEAT_ATOL) and np.all(angle <= self._seated_angle))
 
     def _lined_up(self, offset: np.ndarray, angle: np.ndarray, scale: float) -> bool:
         return bool(
