@@ -2,7 +2,8 @@
 g_x_d, and save the teach data next to the cell (with a picture of the features).
 
 On the simulated cell by default; ``--robot franka --host ADDRESS`` teaches on a Franka with
-its wrist camera (``--camera realsense``, or ``scene`` on franky-sim)."""
+its wrist camera (``--camera realsense``, or ``scene`` on franky-sim). ``--guide`` teaches by
+guiding: the part guided into its slot by hand, the seat recorded by the robot."""
 
 import sys
 from pathlib import Path
