@@ -197,6 +197,7 @@ class FrankaRobot(ImpedanceCommands):
                     self._take_event()
                 else:  # the command it ended was stopped already
                     self._loop.ints[servo.Int.EVENT] = servo.NO_EVENT
+        self._watch_guiding()
         if self._fault:
             if self._result.status is MotionStatus.RUNNING:
                 self._failed(self._fault)
@@ -329,6 +330,8 @@ class FrankaRobot(ImpedanceCommands):
         if getattr(self, "_closed", True):
             return
         self._closed = True
+        if self._guiding:  # never end a session compliant: stiff at the guided pose first
+            self.hold()
         self._end_session()
         if self._process.is_alive():
             with contextlib.suppress(OSError):  # the process is already gone
