@@ -96,3 +96,12 @@ def matrix_rpy(R: np.ndarray) -> np.ndarray:
     roll = np.arctan2(R[2, 1], R[2, 2])
     yaw = np.arctan2(R[1, 0], R[0, 0])
     return np.degrees([roll, pitch, yaw])
+
+
+def pose_record(T: np.ndarray) -> dict:
+    """Return a pose as the cell files and the tools' JSON write it: ``xyz`` [m] to 10 um,
+    ``rpy_deg`` [deg] to a thousandth of a degree (no negative zeros)."""
+    return {
+        "xyz": [round(float(v), 5) + 0.0 for v in T[:3, 3]],
+        "rpy_deg": [round(float(v), 3) + 0.0 for v in matrix_rpy(T[:3, :3])],
+    }

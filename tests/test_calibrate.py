@@ -17,7 +17,7 @@ from skills.apps.commands import calibrate as command
 from skills.cell import load_cell
 from skills.errors import ConfigError
 from skills.robot.interface import MotionStatus
-from skills.transforms import inverse, make_transform, pose_matrix, rotvec_matrix
+from skills.transforms import inverse, make_transform, pose_matrix, pose_record, rotvec_matrix
 from skills.vision import charuco, handeye
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -159,7 +159,7 @@ def test_write_mount_changes_only_the_mount_numbers(tmp_path):
     cal.write_mount(path, TRUE_MOUNT)
     after = path.read_text()
     old_line = "  mount: {xyz: [0.065, 0.0, -0.09], rpy_deg: [0, -25, 0]}"
-    new = cal.pose_dict(TRUE_MOUNT)
+    new = pose_record(TRUE_MOUNT)
     new_line = f"  mount: {{xyz: {new['xyz']}, rpy_deg: {new['rpy_deg']}}}"
     assert after == before.replace(old_line, new_line)
     mount = load_cell(path).camera.mount

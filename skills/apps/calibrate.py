@@ -26,7 +26,7 @@ from skills.control.model import ArmModel
 from skills.errors import ConfigError, SkillsError
 from skills.files import new_folder, write_atomic, write_json_atomic
 from skills.robot.interface import MotionStatus, Robot
-from skills.transforms import inverse, make_transform, matrix_rpy, rotvec
+from skills.transforms import inverse, make_transform, pose_record, rotvec
 from skills.vision import charuco, handeye
 
 MIN_VIEWS = 12  # the issue's and the literature's floor for a well-conditioned AX = XB
@@ -89,15 +89,7 @@ class Calibration:
 
     def mount_pose(self) -> dict:
         """Return the mount as a cell's pose: {xyz [m], rpy_deg [deg]}."""
-        return pose_dict(self.T_cam_ee)
-
-
-def pose_dict(T: np.ndarray) -> dict:
-    """A pose as the cell files write it: xyz to 10 um, rpy_deg to a thousandth of a degree."""
-    return {
-        "xyz": [round(float(v), 5) + 0.0 for v in T[:3, 3]],
-        "rpy_deg": [round(float(v), 3) + 0.0 for v in matrix_rpy(T[:3, :3])],
-    }
+        return pose_record(self.T_cam_ee)
 
 
 def pose_error(T_estimate: np.ndarray, T_truth: np.ndarray) -> tuple[float, float]:
@@ -580,7 +572,7 @@ def write_mount(path: Path, T_cam_ee: np.ndarray) -> str:
     path = Path(path)
     text = path.read_bytes().decode("utf-8")
     root = yaml.compose(text)
-    pose = pose_dict(T_cam_ee)
+    pose = pose_record(T_cam_ee)
     spans = []
     for key in ("xyz", "rpy_deg"):
         node = _node(root, f"camera.mount.{key}", path)

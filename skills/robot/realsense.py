@@ -64,8 +64,8 @@ class RealSenseCamera:
             self.close()
             raise RobotError(
                 f"the camera's intrinsics {measured.round(1).tolist()} (fx, fy, cx, cy) are not "
-                f"the cell's {taught.tolist()} ({cell.path}, camera:): write the camera's own values "
-                "into the cell's camera: fx, fy, cx, cy (then calibrate the mount: "
+                f"the cell's {taught.tolist()} ({cell.path}, camera:): write the camera's own "
+                "values into the cell's camera: fx, fy, cx, cy (then calibrate the mount: "
                 "tools/calibrate.py)"
             )
         self.T_cam_ee = cam.mount.matrix()

@@ -71,6 +71,7 @@ def main(argv=None, prog: str | None = None) -> int:
     # without loading MuJoCo and numba
     from skills.apps.cli import load_cell_or_report, note_first_compile, refuse_installed
     from skills.apps.teach import check_teach_cell
+    from skills.cell import require_simulation
     from skills.errors import BusyError, RobotError, SkillsError
     from skills.teach_data import teach_folder
 
@@ -79,7 +80,10 @@ def main(argv=None, prog: str | None = None) -> int:
         return 2
     folder = args.out or teach_folder(cell)
     try:
-        check_teach_cell(cell, on_robot=args.robot == "franka")
+        if not args.guide:
+            check_teach_cell(cell, on_robot=args.robot == "franka")
+        elif args.robot != "franka":  # a guided teach derives its views: it needs none given
+            require_simulation(cell)
         refuse_installed(folder, "--out FOLDER")
     except SkillsError as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -110,15 +114,6 @@ def main(argv=None, prog: str | None = None) -> int:
     return 0
 
 
-def _pose(T) -> dict:
-    from skills.transforms import matrix_rpy
-
-    return {
-        "xyz": [round(float(v), 5) for v in T[:3, 3]],
-        "rpy_deg": [round(float(v), 3) for v in matrix_rpy(T[:3, :3])],
-    }
-
-
 def _guide(cell, folder: Path, args) -> int:
     """Teach by guiding; exit 2 with one line on a bad seat, a timeout or a fault (nothing
     written, the arm holding), 130 on Ctrl-C."""
@@ -127,6 +122,7 @@ def _guide(cell, folder: Path, args) -> int:
     from skills.apps.prompts import Prompts
     from skills.errors import SkillsError
     from skills.files import writing
+    from skills.transforms import pose_record
 
     out = sys.stderr if args.json else sys.stdout
 
@@ -157,9 +153,9 @@ def _guide(cell, folder: Path, args) -> int:
         error = result.seat_error_mm
         record = {
             "seat_error_mm": None if error is None else round(error, 4),
-            "global_view": _pose(result.T_global),
-            "detailed_view": _pose(result.T_detailed),
-            "seat": _pose(result.T_seat),
+            "global_view": pose_record(result.T_global),
+            "detailed_view": pose_record(result.T_detailed),
+            "seat": pose_record(result.T_seat),
             "teach_dir": str(result.folder),
         }
         print(json.dumps(record))

@@ -1,0 +1,53 @@
+"""The set-up path of docs/setting-up.md on the simulated cell: a cell with no taught poses and a
+mount typed wrong becomes a working cell with the tools alone."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from skills.apps.commands import calibrate, run, teach
+from skills.cell import load_cell
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _untaught_copy(tmp_path: Path) -> Path:
+    """The RAM cell without its taught: section, beside its assets and trained policy."""
+    folder = tmp_path / "cell"
+    shutil.copytree(ROOT / "cells" / "assets", folder / "assets")
+    shutil.copytree(ROOT / "cells" / "policy", folder / "policy")
+    text = (ROOT / "cells" / "ram.yaml").read_text()
+    start = text.index("\ntaught:\n")
+    end = text.index("\n\n", start + 1)
+    path = folder / "ram.yaml"
+    path.write_text(text[:start] + text[end:])
+    return path
+
+
+def _json(main, argv, capsys) -> tuple[int, dict]:
+    code = main(argv)
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    return code, json.loads(out.strip().splitlines()[-1])
+
+
+@pytest.mark.sim
+def test_a_cell_with_no_taught_poses_and_a_wrong_mount_is_set_up_by_the_tools(tmp_path, capsys):
+    path = _untaught_copy(tmp_path)
+    cell = load_cell(path)
+    assert cell.taught.global_view is None and cell.taught.detailed_view is None
+    runs = str(tmp_path / "runs")
+    # the camera's true mount is 5 mm and 2 deg off what the file says
+    argv = ["--cell", str(path), "--true-mount-offset", "5", "2", "--write", "--json"]
+    _, calibrated = _json(calibrate.main, [*argv, "--runs", runs], capsys)
+    assert calibrated["mount_error_mm"] <= 0.3 and calibrated["mount_error_deg"] <= 0.1
+    _, taught = _json(teach.main, ["--cell", str(path), "--guide", "--yes", "--json"], capsys)
+    assert taught["seat_error_mm"] <= 0.3
+    assert Path(taught["teach_dir"]) == path.parent / "teach" / "ram"
+    argv = ["trees/insert.yaml", "--cell", str(path), "--seed", "4", "--quiet", "--json"]
+    _, result = _json(run.main, [*argv, "--runs", runs], capsys)
+    assert result["success"] and result["seated_truth"]
