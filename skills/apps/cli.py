@@ -70,6 +70,39 @@ def note_first_compile(real_arm: bool = False) -> None:
         )
 
 
+def add_robot_options(
+    parser: argparse.ArgumentParser, cameras: tuple[str, ...], camera_default: str, aliases=()
+) -> None:
+    """Add the options that choose the arm and its camera, worded alike in every tool:
+    ``--robot sim|franka`` (and any ``aliases`` of ``sim``), ``--host``, ``--camera``."""
+    parser.add_argument(
+        "--robot",
+        choices=["sim", *aliases, "franka"],
+        default="sim",
+        help="sim: the simulated (MuJoCo) cell; franka: a Franka FR3 (or franky-sim) at --host",
+    )
+    parser.add_argument("--host", help="franka: the robot's FCI address")
+    cameras_help = {
+        "none": "none (only trees without vision, or --motion-only)",
+        "realsense": "realsense (a RealSense D4xx on the wrist)",
+        "scene": "scene (the simulated cell rendered from the arm's pose, for franky-sim)",
+    }
+    parser.add_argument(
+        "--camera",
+        choices=list(cameras),
+        default=camera_default,
+        help="franka: the wrist camera: " + ", ".join(cameras_help[c] for c in cameras),
+    )
+
+
+def check_robot_options(parser: argparse.ArgumentParser, args) -> None:
+    """Refuse a ``--host`` without ``--robot franka`` and the other way round (usage error)."""
+    if args.robot == "franka" and not args.host:
+        parser.error("--robot franka needs --host ADDRESS (the robot's FCI address)")
+    if args.host and args.robot != "franka":
+        parser.error("--host is for --robot franka")
+
+
 def non_negative_int(text: str) -> int:
     """argparse type: an integer >= 0 (seeds)."""
     try:

@@ -15,7 +15,12 @@ import json
 import sys
 from pathlib import Path
 
-from skills.apps.cli import non_negative_int, positive_int
+from skills.apps.cli import (
+    add_robot_options,
+    check_robot_options,
+    non_negative_int,
+    positive_int,
+)
 
 
 def _args(argv, prog):
@@ -23,19 +28,7 @@ def _args(argv, prog):
         prog=prog, description=__doc__, formatter_class=argparse.ArgumentDefaultsHelpFormatter
     )
     parser.add_argument("--cell", type=Path, required=True, help="cell YAML file")
-    parser.add_argument(
-        "--robot",
-        choices=["sim", "franka"],
-        default="sim",
-        help="sim: the MuJoCo cell; franka: a Franka FR3 (or franky-sim) at --host",
-    )
-    parser.add_argument("--host", help="the Franka's FCI address (with --robot franka)")
-    parser.add_argument(
-        "--camera",
-        choices=["realsense", "scene"],
-        default="realsense",
-        help="franka: the wrist camera (scene: the simulated cell rendered, for franky-sim)",
-    )
+    add_robot_options(parser, ("realsense", "scene"), "realsense")
     parser.add_argument(
         "--poses", type=positive_int, default=15, help="views of the target (at least 12)"
     )
@@ -56,8 +49,7 @@ def _args(argv, prog):
         "--seed); default: the robot's drawn calibration error (uncertainty.camera)",
     )
     args = parser.parse_args(argv)
-    if (args.robot == "franka") != bool(args.host):
-        parser.error("--robot franka needs --host ADDRESS, and only it takes --host")
+    check_robot_options(parser, args)
     if args.true_mount_offset is not None:
         if args.robot != "sim":
             parser.error("--true-mount-offset is for the simulated cell (--robot sim)")

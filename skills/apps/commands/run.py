@@ -12,7 +12,7 @@ import json
 import sys
 from pathlib import Path
 
-from skills.apps.cli import non_negative_int, outcome_code
+from skills.apps.cli import add_robot_options, check_robot_options, non_negative_int, outcome_code
 
 
 def _args(argv, prog=None):
@@ -34,21 +34,7 @@ def _args(argv, prog=None):
     )
     parser.add_argument("--quiet", action="store_true", help="do not draw the tree as it ticks")
     parser.add_argument("--picture", type=Path, help="demo: also save a PNG of the cell")
-    parser.add_argument(
-        "--robot",
-        choices=["sim", "franka"],
-        default="sim",
-        help="sim: the MuJoCo cell (default); franka: a Franka FR3 (or franky-sim) at --host",
-    )
-    parser.add_argument("--host", help="the Franka's FCI address (with --robot franka)")
-    parser.add_argument(
-        "--camera",
-        choices=["none", "realsense", "scene"],
-        default="none",
-        help="franka: the wrist camera: realsense, or scene (the simulated cell rendered from "
-        "the arm's pose, for franky-sim); default none: only --motion-only or trees without "
-        "vision",
-    )
+    add_robot_options(parser, ("none", "realsense", "scene"), "none")
     parser.add_argument(
         "--fault",
         action="append",
@@ -76,12 +62,9 @@ def _args(argv, prog=None):
     args = parser.parse_args(argv)
     if (args.tree is None) == (args.demo is None):
         parser.error("give a tree file or --demo robot (one of them)")
-    if args.robot == "franka" and not args.host:
-        parser.error("--robot franka needs --host ADDRESS (the robot's FCI address)")
+    check_robot_options(parser, args)
     if args.robot == "franka" and args.demo:
         parser.error("--demo runs in simulation only")
-    if args.host and args.robot != "franka":
-        parser.error("--host is for --robot franka")
     if not 0.1 <= args.speed <= 1.0:
         parser.error(f"--speed must be within 0.1 and 1 (a share of the cell's), got {args.speed}")
     if args.fault and (args.robot == "franka" or args.demo):

@@ -14,7 +14,12 @@ import json
 import sys
 from pathlib import Path
 
-from skills.apps.cli import non_negative_int, positive_float
+from skills.apps.cli import (
+    add_robot_options,
+    check_robot_options,
+    non_negative_int,
+    positive_float,
+)
 
 DEFAULT_TIMEOUT = 300.0  # [s] an unanswered prompt ends the guided teach (skills.apps.prompts)
 
@@ -22,19 +27,7 @@ DEFAULT_TIMEOUT = 300.0  # [s] an unanswered prompt ends the guided teach (skill
 def main(argv=None, prog: str | None = None) -> int:
     parser = argparse.ArgumentParser(prog=prog, description=__doc__)
     parser.add_argument("--cell", type=Path, required=True, help="cell YAML file")
-    parser.add_argument(
-        "--robot",
-        choices=["sim", "mujoco", "franka"],
-        default="sim",
-        help="sim (or mujoco): the simulated cell (default); franka: a Franka FR3 at --host",
-    )
-    parser.add_argument("--host", help="franka: the robot's FCI address")
-    parser.add_argument(
-        "--camera",
-        choices=["realsense", "scene"],
-        default="realsense",
-        help="franka: the wrist camera (scene: the simulated cell rendered, for franky-sim)",
-    )
+    add_robot_options(parser, ("realsense", "scene"), "realsense", aliases=("mujoco",))
     parser.add_argument(
         "--seed",
         type=non_negative_int,
@@ -63,8 +56,7 @@ def main(argv=None, prog: str | None = None) -> int:
         help="guide: print one JSON object on stdout (text on stderr)",
     )
     args = parser.parse_args(argv)
-    if (args.robot == "franka") != bool(args.host):
-        parser.error("--robot franka needs --host ADDRESS, and only it takes --host")
+    check_robot_options(parser, args)
     if not args.guide and (args.yes or args.json or args.timeout is not None):
         parser.error("--yes, --timeout and --json are options of --guide")
     # imported once the arguments are good: --help and a bad argument answer at once,
