@@ -187,6 +187,20 @@ def test_a_seat_far_from_the_slots_depth_is_refused(ram_cell):
     assert check_seat(_PressingRobot("force", 0.0001), ram_cell, _nominal_seat(ram_cell)) == 0.0001
 
 
+def test_a_real_cells_seat_is_judged_by_the_press_alone(ram_cell):
+    """A real cell's file gives no board.pose: there is no nominal seat to compare with."""
+    import dataclasses
+
+    from skills.apps.guided_teach import check_seat, seat_depth_problem
+
+    real = dataclasses.replace(ram_cell, board=dataclasses.replace(ram_cell.board, pose=None))
+    anywhere = _nominal_seat(ram_cell) @ pose_matrix((0.1, 0.05, -0.02))
+    assert seat_depth_problem(real, anywhere) == ""
+    assert check_seat(_PressingRobot("force", 0.0002), real, anywhere) == 0.0002
+    with pytest.raises(SkillsError, match="no resistance when pressed"):
+        check_seat(_PressingRobot("travel", 0.0015), real, anywhere)
+
+
 # --- the prompts ----------------------------------------------------------------------------
 
 

@@ -152,7 +152,10 @@ def _wait(robot, limit: float):
 def seat_depth_problem(cell: Cell, T_seat: np.ndarray) -> str:
     """Say why a recorded seat cannot be the slot on the cell's board ('' if it can): its depth
     along the insertion axis is farther from the nominal seat's (the board at ``board.pose``)
-    than ``SEAT_DEPTH_TOLERANCE`` slot depths."""
+    than ``SEAT_DEPTH_TOLERANCE`` slot depths. A real cell's file gives no ``board.pose``
+    (the seat is what places the board): then only the press judges the seat."""
+    if cell.board.pose is None:
+        return ""
     nominal = cell.board.pose.matrix() @ cell.seated_in_board()
     off = float(nominal[:3, 2] @ (T_seat[:3, 3] - nominal[:3, 3]))  # along EE z: deeper > 0
     limit = SEAT_DEPTH_TOLERANCE * cell.slot.depth
