@@ -51,3 +51,19 @@ def test_a_cell_with_no_taught_poses_and_a_wrong_mount_is_set_up_by_the_tools(tm
     argv = ["trees/insert.yaml", "--cell", str(path), "--seed", "4", "--quiet", "--json"]
     _, result = _json(run.main, [*argv, "--runs", runs], capsys)
     assert result["success"] and result["seated_truth"]
+
+
+@pytest.mark.sim
+def test_training_takes_the_simulated_cells_teach_data_from_a_folder_of_its_own(
+    tmp_path, capsys
+):
+    from skills.apps.commands import train
+
+    teach_dir = tmp_path / "sim-teach"
+    shutil.copytree(ROOT / "cells" / "teach" / "ram", teach_dir)
+    out = tmp_path / "ram.json"
+    argv = ["--cell", "cells/ram.yaml", "--episodes", "2", "--max-steps", "3", "--out", str(out)]
+    assert train.main([*argv, "--teach", str(teach_dir)]) == 0, capsys.readouterr().err
+    assert json.loads(out.read_text())["meta"]
+    assert train.main([*argv, "--teach", str(tmp_path / "none"), "--fresh"]) == 2
+    assert "tools/teach.py" in capsys.readouterr().err

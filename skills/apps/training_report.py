@@ -58,29 +58,32 @@ def train_and_save(
     fresh: bool,
     workers: int = 1,
     reward_kind: str = "paper",
+    teach_dir: Path | None = None,
 ) -> str:
-    """Train, write the policy file and its learning curve; return a summary.
+    """Train, write the policy file and its learning curve; return a summary. ``teach_dir``:
+    the simulated cell's teach data (default: the cell's teach folder).
 
     Raises:
         ConfigError: the policy would go into the installed package's own cells.
         BusyError: another process is training into the same policy file.
     """
-    teach = load_teach(cell)
+    teach = load_teach(cell, teach_dir)
     out = Path(out) if out is not None else policy_path(cell)
     refuse_installed(out, "--out FILE.json")
+    run = (episodes, max_steps, seed, out, fresh, workers, reward_kind, teach_dir)
     with writing(out, "policy"):
-        return _train_and_save(
-            cell, teach, episodes, max_steps, seed, out, fresh, workers, reward_kind
-        )
+        return _train_and_save(cell, teach, *run)
 
 
-def _train_and_save(cell, teach, episodes, max_steps, seed, out, fresh, workers, reward_kind):
+def _train_and_save(
+    cell, teach, episodes, max_steps, seed, out, fresh, workers, reward_kind, teach_dir=None
+):
     checkpoint = out.with_suffix(".checkpoint.json")
     if fresh and checkpoint.exists():
         checkpoint.unlink()
     try:
         return _run_and_save(
-            cell, teach, episodes, max_steps, seed, out, checkpoint, workers, reward_kind
+            cell, teach, episodes, max_steps, seed, out, checkpoint, workers, reward_kind, teach_dir
         )
     except OSError as exc:  # a full disk, say: the last checkpoint is whole (atomic writes)
         done = _episodes_in(checkpoint)
@@ -102,9 +105,19 @@ def _episodes_in(checkpoint: Path) -> int:
         return 0
 
 
-def _run_and_save(cell, teach, episodes, max_steps, seed, out, checkpoint, workers, reward_kind):
+def _run_and_save(
+    cell, teach, episodes, max_steps, seed, out, checkpoint, workers, reward_kind, teach_dir=None
+):
     table, history, wall = train(
-        cell, teach, episodes, max_steps, seed, checkpoint, workers=workers, reward_kind=reward_kind
+        cell,
+        teach,
+        episodes,
+        max_steps,
+        seed,
+        checkpoint,
+        workers=workers,
+        teach_dir=teach_dir,
+        reward_kind=reward_kind,
     )
     last = history[-100:]
     table.meta = {

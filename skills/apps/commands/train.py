@@ -18,6 +18,12 @@ def main(argv=None, prog: str | None = None) -> int:
     parser.add_argument("--max-steps", type=int, default=None, help="steps per episode")
     parser.add_argument("--seed", type=non_negative_int, default=0, help="seed of the whole run")
     parser.add_argument("--out", type=Path, help="policy file (default: the cell's policy/)")
+    parser.add_argument(
+        "--teach",
+        type=Path,
+        help="the simulated cell's teach data (default: the cell's, cells/teach/<cell>); a real "
+        "cell's own teach data holds its camera's images, not the simulator's",
+    )
     parser.add_argument("--fresh", action="store_true", help="ignore an existing checkpoint")
     parser.add_argument(
         "--workers",
@@ -58,6 +64,7 @@ def main(argv=None, prog: str | None = None) -> int:
             args.fresh,
             args.workers,
             args.reward,
+            args.teach,
         )
     except SkillsError as exc:
         print(f"\nerror: {exc}", file=sys.stderr)
