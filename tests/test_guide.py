@@ -197,6 +197,10 @@ def test_a_real_cells_seat_is_judged_by_the_press_alone(ram_cell):
     anywhere = _nominal_seat(ram_cell) @ pose_matrix((0.1, 0.05, -0.02))
     assert seat_depth_problem(real, anywhere) == ""
     assert check_seat(_PressingRobot("force", 0.0002), real, anywhere) == 0.0002
+    # a file whose board.pose is the simulator's: on a real arm the press alone judges
+    assert check_seat(_PressingRobot("force", 0.0002), ram_cell, anywhere, False) == 0.0002
+    with pytest.raises(SkillsError, match="along the insertion axis"):
+        check_seat(_PressingRobot("force", 0.0002), ram_cell, anywhere)
     with pytest.raises(SkillsError, match="no resistance when pressed"):
         check_seat(_PressingRobot("travel", 0.0015), real, anywhere)
 

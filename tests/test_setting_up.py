@@ -54,9 +54,7 @@ def test_a_cell_with_no_taught_poses_and_a_wrong_mount_is_set_up_by_the_tools(tm
 
 
 @pytest.mark.sim
-def test_training_takes_the_simulated_cells_teach_data_from_a_folder_of_its_own(
-    tmp_path, capsys
-):
+def test_training_takes_the_simulated_cells_teach_data_from_a_folder_of_its_own(tmp_path, capsys):
     from skills.apps.commands import train
 
     teach_dir = tmp_path / "sim-teach"

@@ -169,10 +169,12 @@ def seat_depth_problem(cell: Cell, T_seat: np.ndarray) -> str:
     )
 
 
-def check_seat(robot, cell: Cell, T_seat: np.ndarray) -> float:
+def check_seat(robot, cell: Cell, T_seat: np.ndarray, board_known: bool = True) -> float:
     """Press on the recorded seat along EE z with the cell's press force: a seated part stops
     on force within the slot's depth past its success depth (its edge is then on the floor).
-    Return the travel [m]; the arm is left holding.
+    With ``board_known`` (the board lies at ``board.pose``: the simulated cell, franky-sim's
+    rendered one) the seat's depth is checked against it too: on a real arm the file's
+    ``board.pose``, if any, is the simulator's. Return the travel [m]; the arm is left holding.
 
     Raises:
         SkillsError: no resistance (the part is not in its slot), or the depth is not the
@@ -192,7 +194,7 @@ def check_seat(robot, cell: Cell, T_seat: np.ndarray) -> float:
         )
     if result.reason != "force":
         raise SkillsError(f"the press on the recorded seat was stopped: {result.reason}")
-    problem = seat_depth_problem(cell, T_seat)
+    problem = seat_depth_problem(cell, T_seat) if board_known else ""
     if problem:
         raise SkillsError(problem)
     return result.travel
@@ -268,9 +270,15 @@ def _guided_global_view(robot, cell, hand, prompts, poses: TaughtPoses) -> dict:
 
 
 def teach_by_guiding(
-    robot, cell: Cell, hand, prompts: Prompts, say: Callable[[str], None]
+    robot,
+    cell: Cell,
+    hand,
+    prompts: Prompts,
+    say: Callable[[str], None],
+    board_known: bool = True,
 ) -> Guided:
-    """Record a seat guided by ``hand``, check it, derive and capture both views, confirm them.
+    """Record a seat guided by ``hand``, check it (:func:`check_seat`, ``board_known``),
+    derive and capture both views, confirm them.
 
     Nothing is written; the arm is left holding wherever this ends, however it ends.
 
@@ -281,7 +289,7 @@ def teach_by_guiding(
         T_seat = record_seat(robot, hand, prompts, say)
         p = T_seat[:3, 3] * 1000
         say(f"seat recorded: tool point at ({p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f}) mm; pressing on it")
-        travel = check_seat(robot, cell, T_seat)
+        travel = check_seat(robot, cell, T_seat, board_known)
         say(f"the part stops when pressed ({travel * 1000:.2f} mm): it is in its slot")
         views = derive_views(cell, T_seat)
         poses = TaughtPoses(views.global_, views.detailed, T_seat)
@@ -338,7 +346,8 @@ def guide_on_franka(
         raise SkillsError("teaching needs a camera: --camera realsense (or scene on franky-sim)")
     with franka_with_camera(cell, host, camera) as robot:
         start = robot.state().time
-        guided = teach_by_guiding(robot, cell, PersonHand(), prompts, say)
+        # the rendered cell (franky-sim) has its board at board.pose; a real one, anywhere
+        guided = teach_by_guiding(robot, cell, PersonHand(), prompts, say, camera == "scene")
         took = f"{robot.state().time - start:.1f} s on the arm"
     made_on = f"franka {host}, camera {camera}, guided by hand"
     return _saved(cell, guided, made_on, 0, folder, force, took, None)
