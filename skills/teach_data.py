@@ -35,7 +35,11 @@ from skills.vision.frames import RGBDFrame
 
 FORMAT = "skills.teach"
 VERSION = 1
-TEACH_COMMAND = "python tools/teach.py --cell {cell}"
+TEACH_COMMAND = ".venv/bin/python tools/teach.py --cell {cell}"
+# A camera mount this far from the one the teach data was taken with is another calibration:
+# the cell files write the mount to 10 um and 0.001 deg, and a calibration moves it by more.
+MOUNT_ATOL = 5e-5  # [m]
+MOUNT_ATOL_DEG = 0.01  # [deg]
 MAX_META_BYTES = 2**20  # teach.json is a few KB
 TOOL_RANGE = 0.3  # [m] the hand and the part are nearer than this to the camera
 TOOL_DEPTH_MATCH = 0.01  # [m] and appear at the same depth in both taught images
@@ -240,7 +244,7 @@ def load_teach(cell: Cell, folder: Path | None = None) -> TeachData:
             make it.
     """
     folder = Path(folder) if folder is not None else teach_folder(cell)
-    hint = TEACH_COMMAND.format(cell=cell.path)
+    hint = teach_hint(cell, folder)
     if not folder.exists():  # a replacement stopped half-way leaves the old data aside
         with contextlib.suppress(BusyError, OSError), writing(folder, "teach data"):
             recover_folder(folder)
@@ -263,10 +267,11 @@ def load_teach(cell: Cell, folder: Path | None = None) -> TeachData:
         seed = meta.get("robot_seed", 0)
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             raise ConfigError(f"{meta_path}: robot_seed must be a whole number >= 0, got {seed!r}")
+        frames = [_load_frame(folder, v, meta[v], cell) for v in ("global", "detailed")]
+        _check_mount(cell, frames[0].T_cam_ee, meta_path, hint)
         return TeachData(
             meta["cell"],
-            _load_frame(folder, "global", meta["global"], cell),
-            _load_frame(folder, "detailed", meta["detailed"], cell),
+            *frames,
             _pose(meta["T_seated"], f"{meta_path}: T_seated"),
             str(meta["robot"]),
             str(meta["created"]),
@@ -278,6 +283,30 @@ def load_teach(cell: Cell, folder: Path | None = None) -> TeachData:
         raise ConfigError(
             f"{folder}: unreadable teach data ({exc}); teach again with: {hint}"
         ) from exc
+
+
+def teach_hint(cell: Cell, folder: Path | None = None) -> str:
+    """Return the command that teaches ``cell`` (into ``folder`` if it is not the cell's own):
+    by guiding when the cell gives no taught views."""
+    hint = TEACH_COMMAND.format(cell=cell.path)
+    if cell.taught.global_view is None or cell.taught.detailed_view is None:
+        hint += " --guide"
+    if folder is not None and Path(folder) != teach_folder(cell):
+        hint += f" --out {folder}"
+    return hint
+
+
+def _check_mount(cell: Cell, T_cam_ee: np.ndarray, where: Path, hint: str) -> None:
+    """Teach data taken with another camera mount than the cell's is stale: its views were
+    taken through a camera the cell no longer describes (a calibration since)."""
+    d = inverse(cell.camera.mount.matrix()) @ T_cam_ee
+    mm = float(np.linalg.norm(d[:3, 3]))
+    deg = float(np.degrees(np.arccos(np.clip((np.trace(d[:3, :3]) - 1) / 2, -1.0, 1.0))))
+    if mm > MOUNT_ATOL or deg > MOUNT_ATOL_DEG:
+        raise ConfigError(
+            f"{where}: taught with the camera mounted {mm * 1000:.2f} mm and {deg:.3f} deg from "
+            f"the cell's camera.mount (calibrated since?); teach again with: {hint} --force"
+        )
 
 
 def now() -> str:

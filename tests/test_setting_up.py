@@ -65,3 +65,32 @@ def test_training_takes_the_simulated_cells_teach_data_from_a_folder_of_its_own(
     assert json.loads(out.read_text())["meta"]
     assert train.main([*argv, "--teach", str(tmp_path / "none"), "--fresh"]) == 2
     assert "tools/teach.py" in capsys.readouterr().err
+
+
+def test_teach_data_taken_before_a_calibration_is_refused_as_stale(tmp_path):
+    from skills.apps.calibrate import write_mount
+    from skills.errors import ConfigError
+    from skills.teach_data import load_teach
+    from skills.transforms import pose_matrix
+
+    path = _untaught_copy(tmp_path)
+    shutil.copytree(ROOT / "cells" / "teach" / "ram", path.parent / "teach" / "ram")
+    load_teach(load_cell(path))  # taught with the file's mount: fine
+    write_mount(path, pose_matrix((0.0652, 0.0004, -0.0897), (0.2, -25.1, 0.1)))
+    with pytest.raises(ConfigError) as error:
+        load_teach(load_cell(path))
+    message = str(error.value)
+    assert "taught with the camera mounted 0.54 mm and 0.277 deg from the cell's" in message
+    assert message.endswith(f"tools/teach.py --cell {path} --guide --force")
+
+
+def test_the_hint_for_missing_teach_data_names_the_guided_teach_and_the_folder(tmp_path):
+    from skills.errors import ConfigError
+    from skills.teach_data import load_teach
+
+    path = _untaught_copy(tmp_path)
+    with pytest.raises(ConfigError, match=r"make it with: .*tools/teach.py --cell .* --guide$"):
+        load_teach(load_cell(path))
+    other = tmp_path / "sim-teach"
+    with pytest.raises(ConfigError, match=f"--guide --out {other}$"):
+        load_teach(load_cell(path), other)
