@@ -443,3 +443,28 @@ def test_a_global_view_guided_to_by_hand_replaces_the_derived_one(ram_cell):
     moved = guided.frames["global"].pose_ee_in_base[:3, 3] - derived[:3, 3]
     assert 0.005 < moved[1] < 0.03  # [m] where the hand took it, not the derived view
     assert abs(moved[0]) < 0.005
+
+
+@pytest.mark.parametrize(
+    ("files", "force", "says"),
+    [
+        (
+            {"notes.txt": "mine"},
+            True,
+            "holds files that are not teach data, which teaching "
+            "would replace; give a new or empty folder with --out",
+        ),
+        ({"teach.json": "{}"}, False, "teach data exists; pass --force to replace it"),
+    ],
+)
+def test_a_teach_folder_is_replaced_only_when_it_holds_teach_data(
+    tmp_path, capsys, files, force, says
+):
+    folder = tmp_path / "out"
+    folder.mkdir()
+    for name, text in files.items():
+        (folder / name).write_text(text)
+    argv = ["--cell", "cells/ram.yaml", "--guide", "--yes", "--out", str(folder)]
+    assert teach_main([*argv, *(["--force"] if force else [])]) == 2
+    assert capsys.readouterr().err.strip() == f"error: {folder}: {says}"
+    assert {p.name: p.read_text() for p in folder.iterdir()} == files  # nothing lost

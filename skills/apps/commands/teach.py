@@ -80,8 +80,9 @@ def main(argv=None, prog: str | None = None) -> int:
     except SkillsError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    if folder.exists() and not args.force:
-        print(f"error: {folder}: teach data exists; pass --force to replace it", file=sys.stderr)
+    problem = _folder_problem(folder, args.force)
+    if problem:
+        print(f"error: {folder}: {problem}", file=sys.stderr)
         return 2
     note_first_compile(real_arm=args.robot == "franka")
     if args.guide:
@@ -104,6 +105,24 @@ def main(argv=None, prog: str | None = None) -> int:
     print(summary)
     print(f"saved: {saved} (picture: {saved / 'features.png'})")
     return 0
+
+
+def _folder_problem(folder: Path, force: bool) -> str:
+    """Why teach data may not be written to ``folder`` ('' if it may): a new or empty folder
+    takes it; one with teach data needs ``--force``; one with anything else is never replaced
+    (it would be lost)."""
+    if not folder.exists():
+        return ""
+    if not folder.is_dir():
+        return "is a file, not a folder; give a new or empty folder with --out"
+    if not any(folder.iterdir()):
+        return ""
+    if not (folder / "teach.json").exists():
+        return (
+            "holds files that are not teach data, which teaching would replace; give a new "
+            "or empty folder with --out"
+        )
+    return "" if force else "teach data exists; pass --force to replace it"
 
 
 def _guide(cell, folder: Path, args) -> int:
