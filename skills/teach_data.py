@@ -115,7 +115,7 @@ def save_teach(data: TeachData, folder: Path, picture_png: bytes | None, force: 
     """
     folder = Path(folder)
     recover_folder(folder)  # a replacement stopped half-way: the old data is the data
-    if folder.exists() and not force:
+    if folder.exists() and not force and (not folder.is_dir() or any(folder.iterdir())):
         raise ConfigError(f"{folder}: teach data exists; pass --force to replace it")
     folder.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=folder.parent))

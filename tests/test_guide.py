@@ -468,3 +468,11 @@ def test_a_teach_folder_is_replaced_only_when_it_holds_teach_data(
     assert teach_main([*argv, *(["--force"] if force else [])]) == 2
     assert capsys.readouterr().err.strip() == f"error: {folder}: {says}"
     assert {p.name: p.read_text() for p in folder.iterdir()} == files  # nothing lost
+
+
+@pytest.mark.sim
+def test_an_empty_folder_takes_teach_data(tmp_path, capsys):
+    folder = tmp_path / "made-for-it"
+    folder.mkdir()
+    assert teach_main(["--cell", "cells/ram.yaml", "--guide", "--yes", "--out", str(folder)]) == 0
+    assert (folder / "teach.json").exists(), capsys.readouterr().err
