@@ -560,8 +560,11 @@ def require_simulation(cell: Cell) -> None:
         ConfigError: at the line of the ``board:`` section, naming the missing key, e.g.
             ``cells/x.yaml:24: board.pose is required in simulation (...)``.
     """
-    for key in SIMULATION_KEYS:
-        _require(cell, key)
+    missing = [k for k in SIMULATION_KEYS if getattr(cell.board, k.partition(".")[2]) is None]
+    if missing:
+        what, real = SIMULATION_KEYS[missing[0]]
+        also = "".join(f"; {k} is too ({SIMULATION_KEYS[k][0]})" for k in missing[1:])
+        raise cell.error(missing[0], f"is required in simulation ({what}); {real}{also}")
 
 
 def _require(cell: Cell, key: str) -> None:

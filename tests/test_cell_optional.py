@@ -50,6 +50,10 @@ POSE_MESSAGE = (
     "board.pose is required in simulation (where the simulated board lies, base frame); a real "
     "cell gets it from the taught seat"
 )
+# a real cell's file lacks both: the one line names them both
+BOTH_MESSAGE = (
+    POSE_MESSAGE + "; board.texture is too (the PNG image the simulated camera sees on the board)"
+)
 TEXTURE_MESSAGE = (
     "board.texture is required in simulation (the PNG image the simulated camera sees on the "
     "board); a real camera sees the board itself"
@@ -359,7 +363,7 @@ def test_the_simulator_asks_for_the_board_pose_at_the_board_line(real, tmp_path,
     scratch.mkdir()
     with pytest.raises(ConfigError) as exc:
         _sim_entry_points()[entry](cell, scratch)
-    located(exc, path, line_of(REAL_TEXT, "board"), POSE_MESSAGE)
+    located(exc, path, line_of(REAL_TEXT, "board"), BOTH_MESSAGE)
     assert list(scratch.iterdir()) == []  # refused before anything was written
 
 
@@ -384,7 +388,7 @@ def test_a_cell_made_in_code_names_its_file_without_a_line(real) -> None:
     cell = dataclasses.replace(real[0], source=None)
     with pytest.raises(ConfigError) as exc:
         require_simulation(cell)
-    assert str(exc.value) == f"{cell.path}: {POSE_MESSAGE}"
+    assert str(exc.value) == f"{cell.path}: {BOTH_MESSAGE}"
 
 
 def test_the_parse_kept_for_errors_takes_no_part_in_equality(real, shipped) -> None:
@@ -526,7 +530,7 @@ def test_a_tool_refuses_a_real_cell_in_simulation_with_one_line(real, capsys, co
     main = importlib.import_module(f"skills.apps.commands.{command}").main
     assert main([*argv, "--cell", str(path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert err[-1] == f"error: {path}:{line_of(REAL_TEXT, 'board')}: {POSE_MESSAGE}"
+    assert err[-1] == f"error: {path}:{line_of(REAL_TEXT, 'board')}: {BOTH_MESSAGE}"
     assert sorted(p.name for p in path.parent.iterdir()) == [path.name]  # nothing written
 
 
