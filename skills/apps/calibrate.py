@@ -351,7 +351,8 @@ def calibrate(
         raise CalibrationError(
             f"too few detections: the target was found in {len(detections)} of "
             f"{frames_seen} views (at least {MIN_VIEWS} with {charuco.MIN_CORNERS} corners "
-            "each); check the lighting and that nothing covers it"
+            "each); check the lighting, that nothing covers it (the board, a cable), and that "
+            "it lies flat at calibration.pose"
         )
     result = solve(cell, poses, detections, len(planned), robot.state().time - t0)
     return dataclasses.replace(result, views=tuple(zip(images, poses, detections, strict=True)))
@@ -406,7 +407,9 @@ def solve(
         raise CalibrationError(
             f"degenerate views: their rotations turn about one axis only (spread {largest:.1f} "
             f"and {smallest:.1f} deg, at least {MIN_ROTATION_SPREAD_DEG} needed about every "
-            "axis); the views must tilt in different directions and roll about the optical axis"
+            "axis); the views must tilt in different directions and roll about the optical "
+            "axis: move the target (calibration.pose) nearer the middle of the arm's reach, "
+            "where every view can be reached, or raise calibration.tilt_deg"
         )
     solutions, best, K = _solve_once(cell, poses, detections)
     # A corner the detector misplaced (a marker cut by the image's edge or the hand) pulls
