@@ -69,7 +69,7 @@ class MotionStoppedError(CalibrationError):
 
 
 @dataclass(frozen=True)
-class Calibration:
+class CalibrationResult:
     """The outcome of a calibration."""
 
     T_cam_ee: np.ndarray  # the mount found (camera optical frame in the EE frame)
@@ -285,7 +285,7 @@ def _go(robot: Robot, T_ee: np.ndarray, what: str) -> None:
 
 def calibrate(
     robot: Robot, cell: Cell, views: int = DEFAULT_VIEWS, progress: Callable[[str], None] = print
-) -> Calibration:
+) -> CalibrationResult:
     """Calibrate the wrist camera's mount on ``robot`` from views of the cell's target.
 
     Raises:
@@ -396,7 +396,7 @@ def _without_outliers(best, K, poses: list, detections: list) -> list:
 
 def solve(
     cell: Cell, poses: list, detections: list, planned: int, robot_s: float = 0.0
-) -> Calibration:
+) -> CalibrationResult:
     """Solve for the mount from the views found (the arm's EE poses and the target's corners).
 
     Raises:
@@ -422,7 +422,7 @@ def solve(
         detections = kept
     methods = {s.method: tuple(round(v, 4) for v in s.residual) for s in solutions}
     methods[best.method] = tuple(round(v, 4) for v in best.residual)
-    result = Calibration(
+    result = CalibrationResult(
         best.T_cam_ee,
         best.method,
         best.residual.reprojection_px,
@@ -447,7 +447,7 @@ def solve(
     return result
 
 
-def report(cell: Cell, result: Calibration, truth: np.ndarray | None, written: bool) -> dict:
+def report(cell: Cell, result: CalibrationResult, truth: np.ndarray | None, written: bool) -> dict:
     """Return the outcome as the tool's JSON: the mount, its residuals, every method's, and
     (against a simulator's truth; null on a real camera) its error."""
     error_mm = error_deg = None
@@ -503,7 +503,7 @@ def summary(report: dict) -> list[str]:
     return lines
 
 
-def picture(result: Calibration) -> bytes:
+def picture(result: CalibrationResult) -> bytes:
     """Return a PNG of every view: the corners found (green) and where the mount puts them
     (red), with each view's reprojection error."""
     tiles = []
@@ -536,7 +536,7 @@ def picture(result: Calibration) -> bytes:
     return png.tobytes()
 
 
-def save(runs: Path, report: dict, result: Calibration) -> Path:
+def save(runs: Path, report: dict, result: CalibrationResult) -> Path:
     """Write ``calibration.json`` and ``calibration.png`` into a new folder of ``runs``."""
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     folder = new_folder(Path(runs), f"calibrate-{stamp}")
