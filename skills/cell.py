@@ -153,6 +153,10 @@ class Camera:
     depth_max: float = spec("farthest valid depth", "m", gt=0)
     mount: Pose = spec("camera optical frame (z forward, x right, y down) in the EE frame")
 
+    def matrix(self) -> np.ndarray:
+        """Return the 3x3 intrinsics K [px]."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
 
 @dataclass(frozen=True)
 class Controller:

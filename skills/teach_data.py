@@ -30,7 +30,7 @@ from skills.files import (
     write_json_atomic,
     writing,
 )
-from skills.transforms import inverse
+from skills.transforms import inverse, pose_distance
 from skills.vision.frames import RGBDFrame
 
 FORMAT = "skills.teach"
@@ -38,7 +38,7 @@ VERSION = 1
 TEACH_COMMAND = ".venv/bin/python tools/teach.py --cell {cell}"
 # A camera mount this far from the one the teach data was taken with is another calibration:
 # the cell files write the mount to 10 um and 0.001 deg, and a calibration moves it by more.
-MOUNT_ATOL = 5e-5  # [m]
+MOUNT_ATOL_MM = 0.05  # [mm]
 MOUNT_ATOL_DEG = 0.01  # [deg]
 MAX_META_BYTES = 2**20  # teach.json is a few KB
 TOOL_RANGE = 0.3  # [m] the hand and the part are nearer than this to the camera
@@ -299,12 +299,10 @@ def teach_hint(cell: Cell, folder: Path | None = None) -> str:
 def _check_mount(cell: Cell, T_cam_ee: np.ndarray, where: Path, hint: str) -> None:
     """Teach data taken with another camera mount than the cell's is stale: its views were
     taken through a camera the cell no longer describes (a calibration since)."""
-    d = inverse(cell.camera.mount.matrix()) @ T_cam_ee
-    mm = float(np.linalg.norm(d[:3, 3]))
-    deg = float(np.degrees(np.arccos(np.clip((np.trace(d[:3, :3]) - 1) / 2, -1.0, 1.0))))
-    if mm > MOUNT_ATOL or deg > MOUNT_ATOL_DEG:
+    mm, deg = pose_distance(T_cam_ee, cell.camera.mount.matrix())
+    if mm > MOUNT_ATOL_MM or deg > MOUNT_ATOL_DEG:
         raise ConfigError(
-            f"{where}: taught with the camera mounted {mm * 1000:.2f} mm and {deg:.3f} deg from "
+            f"{where}: taught with the camera mounted {mm:.2f} mm and {deg:.3f} deg from "
             f"the cell's camera.mount (calibrated since?); teach again with: {hint} --force"
         )
 

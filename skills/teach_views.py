@@ -62,18 +62,12 @@ def detailed_view(cell: Cell, T_seat: np.ndarray) -> np.ndarray:
     return T_seat @ pose_matrix((0.0, 0.0, -back))
 
 
-def camera_matrix(cell: Cell) -> np.ndarray:
-    """Return the camera's 3x3 intrinsics from the cell."""
-    c = cell.camera
-    return np.array([[c.fx, 0.0, c.cx], [0.0, c.fy, c.cy], [0.0, 0.0, 1.0]])
-
-
 def project(cell: Cell, T_ee: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Return the pixels (n, 2) [px] and depths (n,) [m] of base-frame ``points`` (n, 3) in the
     camera's image with the EE at ``T_ee``."""
     T_cam = T_ee @ cell.camera.mount.matrix()
     local = (inverse(T_cam) @ np.c_[points, np.ones(len(points))].T)[:3]
-    uv = (camera_matrix(cell) @ local)[:2] / local[2]
+    uv = (cell.camera.matrix() @ local)[:2] / local[2]
     return uv.T, local[2]
 
 

@@ -105,3 +105,11 @@ def pose_record(T: np.ndarray) -> dict:
         "xyz": [round(float(v), 5) + 0.0 for v in T[:3, 3]],
         "rpy_deg": [round(float(v), 3) + 0.0 for v in matrix_rpy(T[:3, :3])],
     }
+
+
+def pose_distance(T_a: np.ndarray, T_b: np.ndarray) -> tuple[float, float]:
+    """Return how far pose ``T_a`` is from ``T_b``: translation [mm] and rotation [deg]."""
+    d = inverse(T_b) @ T_a
+    return float(np.linalg.norm(d[:3, 3]) * 1000), float(
+        np.degrees(np.linalg.norm(rotvec(d[:3, :3])))
+    )

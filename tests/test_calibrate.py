@@ -15,9 +15,17 @@ import pytest
 from skills.apps import calibrate as cal
 from skills.apps.commands import calibrate as command
 from skills.cell import load_cell
+from skills.control.model import ArmModel
 from skills.errors import ConfigError
 from skills.robot.interface import MotionStatus
-from skills.transforms import inverse, make_transform, pose_matrix, pose_record, rotvec_matrix
+from skills.transforms import (
+    inverse,
+    make_transform,
+    pose_distance,
+    pose_matrix,
+    pose_record,
+    rotvec_matrix,
+)
 from skills.vision import charuco, handeye
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -41,7 +49,7 @@ def _synthetic_views(cell, n=15, noise_px=0.05, seed=1, camera=K):
     T_target = charuco.target_matrix(cell.calibration)
     corners = charuco.corners_in_target(cell.calibration.target)
     poses, detections = [], []
-    for T_cam in cal.candidate_views(cell, (320.0, 240.0), n):
+    for T_cam in cal.candidate_views(cell, ArmModel(), (320.0, 240.0), n):
         T_ee = T_target @ T_cam @ inverse(TRUE_MOUNT)
         uv = charuco.project(camera, inverse(T_ee @ TRUE_MOUNT) @ T_target, corners)
         poses.append(T_ee)
@@ -96,8 +104,8 @@ def test_every_method_solves_clean_views_and_the_refinement_finds_the_mount(ram_
         s.residual.reprojection_px for s in solutions
     )
     best, K_found = handeye.refine(solutions[0], poses, seen, detections, K)
-    mm, deg = cal.pose_error(best.T_cam_ee, TRUE_MOUNT)
-    linear_mm, linear_deg = cal.pose_error(solutions[0].T_cam_ee, TRUE_MOUNT)
+    mm, deg = pose_distance(best.T_cam_ee, TRUE_MOUNT)
+    linear_mm, linear_deg = pose_distance(solutions[0].T_cam_ee, TRUE_MOUNT)
     assert mm < linear_mm and deg < linear_deg
     assert mm < 0.3 and deg < 0.02
     assert best.residual.reprojection_px < 0.1  # the corners' noise, 0.05 px a coordinate
@@ -110,7 +118,7 @@ def test_a_focal_length_a_percent_off_is_found_with_the_mount(ram_cell):
     true_K[0, 0] = true_K[1, 1] = 621.15
     poses, detections = _synthetic_views(ram_cell, camera=true_K)
     result = cal.solve(ram_cell, poses, detections, len(poses))
-    mm, deg = cal.pose_error(result.T_cam_ee, TRUE_MOUNT)
+    mm, deg = pose_distance(result.T_cam_ee, TRUE_MOUNT)
     assert mm < 0.3 and deg < 0.05
     assert result.K[0, 0] == pytest.approx(621.15, rel=1e-3)
 
@@ -119,8 +127,11 @@ def test_views_turning_about_one_axis_are_refused_as_degenerate(ram_cell):
     T_target = charuco.target_matrix(ram_cell.calibration)
     poses, detections = [], []
     corners = charuco.corners_in_target(ram_cell.calibration.target)
+    down = cal.down_camera(ram_cell, ArmModel())
     for k in range(14):  # every view rolled about the optical axis only
-        T_cam = cal.camera_view(ram_cell, np.array([0, 0, 1.0]), np.radians(4 * k - 26), (320, 240))
+        T_cam = cal.camera_view(
+            ram_cell, down, np.array([0, 0, 1.0]), np.radians(4 * k - 26), (320, 240)
+        )
         T_ee = T_target @ T_cam @ inverse(TRUE_MOUNT)
         uv = charuco.project(K, inverse(T_ee @ TRUE_MOUNT) @ T_target, corners)
         poses.append(T_ee)
@@ -140,7 +151,7 @@ def test_views_that_disagree_are_refused_as_untrustworthy(ram_cell):
 
 
 def test_the_planned_views_spread_the_rotation_axes_and_the_distance(ram_cell):
-    views = cal.candidate_views(ram_cell, (420.0, 240.0), 20)
+    views = cal.candidate_views(ram_cell, ArmModel(), (420.0, 240.0), 20)
     largest, smallest = handeye.rotation_spread(views)
     assert smallest > 2 * cal.MIN_ROTATION_SPREAD_DEG
     distance = [np.linalg.norm(v[:3, 3]) for v in views]
@@ -163,7 +174,7 @@ def test_write_mount_changes_only_the_mount_numbers(tmp_path):
     new_line = f"  mount: {{xyz: {new['xyz']}, rpy_deg: {new['rpy_deg']}}}"
     assert after == before.replace(old_line, new_line)
     mount = load_cell(path).camera.mount
-    assert cal.pose_error(mount.matrix(), TRUE_MOUNT)[0] < 0.01  # written to 10 um
+    assert pose_distance(mount.matrix(), TRUE_MOUNT)[0] < 0.01  # written to 10 um
 
 
 def test_write_mount_keeps_a_block_mapping_and_its_comments(tmp_path):
@@ -184,7 +195,7 @@ def test_write_mount_keeps_a_block_mapping_and_its_comments(tmp_path):
     cal.write_mount(path, TRUE_MOUNT)
     text = path.read_text()
     assert "# from the bracket's drawing" in text and "    rpy_deg: [0.9, -24.2, 1.4] # deg" in text
-    assert cal.pose_error(load_cell(path).camera.mount.matrix(), TRUE_MOUNT)[0] < 0.01
+    assert pose_distance(load_cell(path).camera.mount.matrix(), TRUE_MOUNT)[0] < 0.01
 
 
 def test_write_mount_into_a_file_that_is_no_cell_writes_nothing(tmp_path):
@@ -377,4 +388,4 @@ def test_a_misplaced_corner_is_dropped_and_the_rest_solved_again(ram_cell):
     detections[4] = bad._replace(image_points=points)
     result = cal.solve(ram_cell, poses, detections, len(poses))
     assert result.corners_dropped == 1
-    assert cal.pose_error(result.T_cam_ee, clean.T_cam_ee)[0] < 0.02
+    assert pose_distance(result.T_cam_ee, clean.T_cam_ee)[0] < 0.02

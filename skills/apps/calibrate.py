@@ -26,7 +26,7 @@ from skills.control.model import ArmModel
 from skills.errors import ConfigError, SkillsError
 from skills.files import new_folder, write_atomic, write_json_atomic
 from skills.robot.interface import MotionStatus, Robot
-from skills.transforms import inverse, make_transform, pose_record, rotvec
+from skills.transforms import inverse, make_transform, pose_distance, pose_record, rotvec_matrix
 from skills.vision import charuco, handeye
 
 MIN_VIEWS = 12  # the issue's and the literature's floor for a well-conditioned AX = XB
@@ -92,14 +92,6 @@ class CalibrationResult:
         return pose_record(self.T_cam_ee)
 
 
-def pose_error(T_estimate: np.ndarray, T_truth: np.ndarray) -> tuple[float, float]:
-    """Return how far a pose is from the truth: translation [mm] and rotation [deg]."""
-    d = inverse(T_truth) @ T_estimate
-    return float(np.linalg.norm(d[:3, 3]) * 1000), float(
-        np.degrees(np.linalg.norm(rotvec(d[:3, :3])))
-    )
-
-
 # --- planning -------------------------------------------------------------------------------
 
 
@@ -131,49 +123,49 @@ def _turn(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     angle = np.arctan2(np.linalg.norm(axis), float(np.dot(a, b)))
     if np.linalg.norm(axis) < 1e-12:
         return np.eye(3)
-    R, _ = cv2.Rodrigues(axis / np.linalg.norm(axis) * angle)
-    return R
+    return rotvec_matrix(axis / np.linalg.norm(axis) * angle)
 
 
-def _intrinsics(cell: Cell) -> np.ndarray:
-    cam = cell.camera
-    return np.array([[cam.fx, 0, cam.cx], [0, cam.fy, cam.cy], [0, 0, 1.0]])
-
-
-def down_camera(cell: Cell) -> np.ndarray:
+def down_camera(cell: Cell, arm: ArmModel) -> np.ndarray:
     """Return the camera's rotation in the target frame looking straight down on the target,
     turned about its axis as the hand is at ``home_q`` (views about it keep the wrist near the
     middle of its range)."""
     T_target = charuco.target_matrix(cell.calibration)
-    T_home = ArmModel().pose(np.array(cell.home_q))
+    T_home = arm.pose(np.array(cell.home_q))
     R_cam = T_target[:3, :3].T @ T_home[:3, :3] @ cell.camera.mount.matrix()[:3, :3]
     return _turn(R_cam[:, 2], np.array([0.0, 0.0, -1.0])) @ R_cam
 
 
 def camera_view(
-    cell: Cell, view_dir: np.ndarray, roll: float, aim: tuple[float, float], scale: float = 1.0
+    cell: Cell,
+    R_down: np.ndarray,
+    view_dir: np.ndarray,
+    roll: float,
+    aim: tuple[float, float],
+    scale: float = 1.0,
 ) -> np.ndarray:
     """Return a camera pose in the target frame: at ``view_dir`` (unit, target frame) from the
-    target's centre, the straight-down view tilted onto it and rolled by ``roll`` [rad] about
-    the optical axis, the centre on the ``aim`` pixel at ``calibration.distance`` along the
-    axis."""
-    ray = np.linalg.solve(_intrinsics(cell), [aim[0], aim[1], 1.0])
-    R = _turn(np.array([0.0, 0.0, -1.0]), -view_dir) @ down_camera(cell)
-    c, s = np.cos(roll), np.sin(roll)
-    R = R @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    target's centre, the straight-down view ``R_down`` (:func:`down_camera`) tilted onto it
+    and rolled by ``roll`` [rad] about the optical axis, the centre on the ``aim`` pixel at
+    ``scale`` times ``calibration.distance`` along the axis."""
+    ray = np.linalg.solve(cell.camera.matrix(), [aim[0], aim[1], 1.0])
+    R = _turn(np.array([0.0, 0.0, -1.0]), -view_dir) @ R_down @ rotvec_matrix([0, 0, roll])
     R = R @ _turn(ray / np.linalg.norm(ray), np.array([0.0, 0.0, 1.0]))  # the aimed ray on it
     # the centre lies along the aimed ray, at the planned distance along the optical axis
     distance = cell.calibration.distance * scale
     return make_transform(R, view_dir * distance * np.linalg.norm(ray))
 
 
-def candidate_views(cell: Cell, aim: tuple[float, float], count: int = CANDIDATES) -> list:
+def candidate_views(
+    cell: Cell, arm: ArmModel, aim: tuple[float, float], count: int = CANDIDATES
+) -> list:
     """Return camera poses in the target frame: tilts from a third to all of
     ``calibration.tilt_deg`` towards azimuths a golden angle apart, rolls of 10-25 deg
     alternating in sign, distances 0.8-1.4 times ``calibration.distance``, each with the
     target's centre at the ``aim`` pixel (low-discrepancy sequences: no two views alike)."""
     tilt = np.radians(cell.calibration.tilt_deg)
     golden = np.pi * (3 - np.sqrt(5))
+    R_down = down_camera(cell, arm)
     views = []
     for k in range(count):
         theta = tilt * (1 / 3 + (2 / 3) * ((k * 0.618034) % 1.0))
@@ -186,13 +178,13 @@ def candidate_views(cell: Cell, aim: tuple[float, float], count: int = CANDIDATE
         # optical axis then fixes the focal length, which tilts alone leave loosely tied to
         # the distance (over 0.8-1.2 the mount's error along the axis was twice as large)
         scale = 0.8 + 0.6 * ((k * 0.754878) % 1.0)
-        views.append(camera_view(cell, view_dir, roll, aim, scale))
+        views.append(camera_view(cell, R_down, view_dir, roll, aim, scale))
     return views
 
 
 def _visible(cell: Cell, T_cam_in_target: np.ndarray, mask: np.ndarray) -> bool:
     cam = cell.camera
-    K = _intrinsics(cell)
+    K = cell.camera.matrix()
     T_target_in_cam = inverse(T_cam_in_target)
     uv = charuco.project(K, T_target_in_cam, charuco.corners_in_target(cell.calibration.target))
     outline = charuco.project(K, T_target_in_cam, charuco.outline(cell.calibration.target))
@@ -222,7 +214,7 @@ def plan_views(
     box = cell.safety.workspace
     margin = cell.safety.joint_margin
     chosen = []
-    for T_cam_t in candidate_views(cell, aim):
+    for T_cam_t in candidate_views(cell, arm, aim):
         if len(chosen) == count:
             break
         if not _visible(cell, T_cam_t, mask):
@@ -245,11 +237,13 @@ def plan_views(
     return [chosen[i] for i in np.argsort(angle)]
 
 
-def look_pose(cell: Cell) -> np.ndarray:
+def look_pose(cell: Cell, arm: ArmModel) -> np.ndarray:
     """Return the EE pose with the camera straight above the target's centre at the planned
     distance (its optical axis down the target's normal)."""
     cam = cell.camera
-    T_cam = camera_view(cell, np.array([0.0, 0.0, 1.0]), 0.0, (cam.cx, cam.cy))
+    T_cam = camera_view(
+        cell, down_camera(cell, arm), np.array([0.0, 0.0, 1.0]), 0.0, (cam.cx, cam.cy)
+    )
     return charuco.target_matrix(cell.calibration) @ T_cam @ inverse(cam.mount.matrix())
 
 
@@ -301,12 +295,13 @@ def calibrate(
         raise CalibrationError(f"at least {MIN_VIEWS} views are needed, asked for {views}")
     target = cell.calibration.target
     t0 = robot.state().time
-    look = look_pose(cell)
+    arm = ArmModel()  # the nominal FR3's kinematics, for planning
+    look = look_pose(cell, arm)
     box = cell.safety.workspace
     try:
         if np.any(look[:3, 3] < box.low) or np.any(look[:3, 3] > box.high):
             raise ValueError("outside the workspace")
-        ArmModel().inverse_kinematics(look, np.array(cell.home_q))
+        arm.inverse_kinematics(look, np.array(cell.home_q))
     except ValueError as exc:
         raise CalibrationError(
             f"the target at calibration.pose {list(cell.calibration.pose.xyz)} m is out of "
@@ -319,7 +314,6 @@ def calibrate(
     first = robot.capture()
     mask = tool_mask(first.depth, cell.calibration.distance)
     aim = aim_pixel(mask)
-    arm = ArmModel()
     planned = plan_views(cell, arm, aim, mask, views, robot.state().q)
     if len(planned) < views:
         raise CalibrationError(
@@ -368,7 +362,7 @@ def _solve_once(cell: Cell, poses: list, detections: list):
     # The principal point stays the camera's own (its factory calibration): free, it trades
     # off against the mount's rotation and the views cannot tell them apart. The focal
     # lengths are refined with the mount (handeye.refine).
-    K = _intrinsics(cell)
+    K = cell.camera.matrix()
     seen = [charuco.target_pose(d, K).T_target_in_cam for d in detections]
     solutions = handeye.solve_all(poses, seen, detections, K)
     if not solutions:
@@ -452,7 +446,7 @@ def report(cell: Cell, result: CalibrationResult, truth: np.ndarray | None, writ
     (against a simulator's truth; null on a real camera) its error."""
     error_mm = error_deg = None
     if truth is not None:
-        error_mm, error_deg = (round(v, 4) for v in pose_error(result.T_cam_ee, truth))
+        error_mm, error_deg = (round(v, 4) for v in pose_distance(result.T_cam_ee, truth))
     return {
         "cell": cell.path,
         "mount": result.mount_pose(),
@@ -609,8 +603,7 @@ def mount_offset(mm: float, deg: float, seed: int) -> np.ndarray:
     t, w = rng.normal(size=3), rng.normal(size=3)
     t *= mm / 1000 / np.linalg.norm(t)
     w *= np.radians(deg) / np.linalg.norm(w)
-    R, _ = cv2.Rodrigues(w)
-    return make_transform(R, t)
+    return make_transform(rotvec_matrix(w), t)
 
 
 def sim_robot(cell: Cell, seed: int, true_mount_offset: tuple[float, float] | None = None):

@@ -28,7 +28,7 @@ from skills.apps.runner import run_tree
 from skills.apps.teach import features_picture, save_taught, teach_tree
 from skills.cell import Cell
 from skills.errors import RobotError, SkillsError
-from skills.nodes.poses import TaughtPoses
+from skills.nodes.poses import TaughtPoses, taught_pose
 from skills.robot.interface import MotionStatus
 from skills.teach_data import TeachData, now
 from skills.teach_views import board_corners, derive_views, inside_image, project
@@ -156,7 +156,7 @@ def seat_depth_problem(cell: Cell, T_seat: np.ndarray) -> str:
     (the seat is what places the board): then only the press judges the seat."""
     if cell.board.pose is None:
         return ""
-    nominal = cell.board.pose.matrix() @ cell.seated_in_board()
+    nominal = taught_pose("seated", cell, None)
     off = float(nominal[:3, 2] @ (T_seat[:3, 3] - nominal[:3, 3]))  # along EE z: deeper > 0
     limit = SEAT_DEPTH_TOLERANCE * cell.slot.depth
     if abs(off) <= limit:

@@ -179,7 +179,8 @@ class FrankaRobot(ImpedanceCommands):
         it any more) and the session is a fault."""
         while not self._lock.acquire(timeout=GUARD_WAIT):
             if not self._process.is_alive():
-                self._fault = self._fault or f"the control process ended ({self._exit_reason()})"
+                if not self._fault:  # one reason, kept with the other stops
+                    self._failed(f"the control process ended ({self._exit_reason()})")
                 yield
                 return
         try:

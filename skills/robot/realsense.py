@@ -15,7 +15,6 @@ import numpy as np
 
 from skills.cell import Cell
 from skills.errors import RobotError
-from skills.sim.camera import intrinsics
 from skills.vision.frames import RGBDFrame
 
 FPS = 30
@@ -57,7 +56,7 @@ class RealSenseCamera:
         self._align = rs.align(rs.stream.color)
         stream = profile.get_stream(rs.stream.color).as_video_stream_profile()
         factory = stream.get_intrinsics()
-        self.K = intrinsics(cell)
+        self.K = cell.camera.matrix()
         measured = np.array([factory.fx, factory.fy, factory.ppx, factory.ppy])
         taught = np.array([cam.fx, cam.fy, cam.cx, cam.cy])
         if np.any(np.abs(measured - taught) > INTRINSICS_RTOL * taught):

@@ -15,12 +15,6 @@ from skills.vision.frames import RGBDFrame
 FAULT_SEED = 20261215  # the injected faults' own random stream
 
 
-def intrinsics(cell: Cell) -> np.ndarray:
-    """Return the calibrated 3x3 intrinsics of the cell's camera."""
-    c = cell.camera
-    return np.array([[c.fx, 0.0, c.cx], [0.0, c.fy, c.cy], [0.0, 0.0, 1.0]])
-
-
 def depth_sigma(z: np.ndarray, focal_px: float, baseline: float, subpixel: float) -> np.ndarray:
     """Return the stereo depth RMS error sigma_z = z^2 subpixel / (f baseline) [m]."""
     return z * z * subpixel / (focal_px * baseline)
@@ -50,7 +44,7 @@ class SimCamera:
         self._faults = cell.faults if faults and cell.faults != Faults() else None
         self._fault_rng = np.random.default_rng(FAULT_SEED)
         self.cam_id = model.camera("wrist").id
-        self.K = intrinsics(cell)
+        self.K = cell.camera.matrix()
         self.T_cam_ee = cell.camera.mount.matrix()
         err = hidden.T_mount_error
         pos, quat = model.cam_pos[self.cam_id].copy(), model.cam_quat[self.cam_id].copy()

@@ -20,13 +20,15 @@ from collections.abc import Callable
 import numpy as np
 
 from skills.errors import SkillsError
+from skills.robot.commands import GUIDE_LEVER, GUIDE_PUSH
 from skills.transforms import rotvec
 
 CHUNK = 0.01  # [s] of robot time between two updates of the push
 BANDWIDTH = 3.0  # [Hz] a person's arm follows what they see no faster (first-order low pass)
-MAX_FORCE = 20.0  # [N] a firm push with the fingers, the push the guiding damping is sized for
+# [N] a firm push with the fingers, the push the guiding damping is sized for
+MAX_FORCE = GUIDE_PUSH
 # [Nm] the same 20 N turning the part at the hand's ~0.1 m span
-MAX_MOMENT = 2.0
+MAX_MOMENT = GUIDE_PUSH * GUIDE_LEVER
 POSITION_GAIN = 1000.0  # [N/m] 20 N at 2 cm off: with the arm's 200 N s/m, a 0.2 s response
 # A person keeps correcting what is left (an integral) once the push is below its limit: the
 # arm's joint friction and its gravity model's error hold a small push back.
