@@ -53,6 +53,27 @@ class MotionResult:
     wrench_ee: np.ndarray = field(default_factory=lambda: np.zeros(6))  # at the end
 
 
+# A grasp succeeds when the fingers stop within this of the width asked for, either way (the
+# default of libfranka's Gripper::grasp epsilon_inner and epsilon_outer).
+GRASP_EPSILON = 0.005  # [m]
+
+
+@dataclass(frozen=True)
+class GripperState:
+    """The hand's two fingers, as the gripper reports them (libfranka's ``GripperState``).
+
+    ``holding`` is libfranka's ``is_grasped``: the last grasp stopped within its tolerance of
+    the width asked for, and the width is still inside it (a part that slips out lets the
+    fingers close further, and ``holding`` turns false).
+    """
+
+    width: float  # [m] between the fingers
+    max_width: float  # [m] fully open
+    holding: bool
+    status: MotionStatus  # of the last grasp or release
+    reason: str = ""  # ``grasped``, ``opened``, or why the command failed
+
+
 @runtime_checkable
 class Robot(Protocol):
     """A torque-controlled arm with a 1 kHz Cartesian impedance controller underneath.
@@ -113,6 +134,24 @@ class Robot(Protocol):
 
     def motion(self) -> MotionResult:
         """Return the status of the last command."""
+        ...
+
+    def grasp(
+        self, width: float, speed: float, force: float, epsilon: float = GRASP_EPSILON
+    ) -> None:
+        """Close the fingers at ``speed`` [m/s] until they stop on something, then squeeze it
+        with ``force`` [N]; the grasp succeeds if they stopped within ``epsilon`` [m] of
+        ``width`` [m]. Returns at once; :meth:`gripper` tells how it goes. The arm's command
+        carries on meanwhile."""
+        ...
+
+    def release(self, width: float, speed: float) -> None:
+        """Open the fingers to ``width`` [m] at ``speed`` [m/s] (letting go of what they hold).
+        Returns at once, like :meth:`grasp`."""
+        ...
+
+    def gripper(self) -> GripperState:
+        """Return the state of the fingers and of the last grasp or release."""
         ...
 
     def advance(self, period: float) -> None:
