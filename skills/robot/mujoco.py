@@ -24,7 +24,8 @@ from skills.control.model import ArmModel, Payload
 from skills.control.wrench import lowpass_gain, new_observer, reset_observer
 from skills.robot import mujoco_loop as loop
 from skills.robot.commands import ImpedanceCommands
-from skills.robot.interface import RobotState
+from skills.errors import RobotError
+from skills.robot.interface import GRASP_EPSILON, GripperState, MotionStatus, RobotState
 from skills.sim import uncertainty
 from skills.sim.camera import SimCamera
 from skills.sim.scene import build_model, hand_payload
@@ -70,6 +71,9 @@ class MujocoRobot(ImpedanceCommands):
         ConfigError: the cell lacks what the simulator needs (:func:`require_simulation`).
     """
 
+    PART = "part"  # the body of the part the truth is about
+    SLOT = "slot"  # the site of the slot it goes into
+
     def __init__(
         self,
         cell: Cell,
@@ -107,7 +111,7 @@ class MujocoRobot(ImpedanceCommands):
             np.array(
                 [self.model.sensor(f"joint{i + 1}_torque").adr[0] + 2 for i in range(7)], np.int64
             ),
-            int(self.model.sensor("part_board_contact").adr[0]),
+            int(self.model.sensor(f"{self.PART}_board_contact").adr[0]),
             np.array([f.wrench_spikes, f.wrench_drift, 0.0] if faults else [0.0, 0.0, 0.0]),
         )
         self._loop = servo.new_state(new_terms(), new_observer())
@@ -130,8 +134,9 @@ class MujocoRobot(ImpedanceCommands):
         self.set_stiffness(
             cell.controller.translational_stiffness, cell.controller.rotational_stiffness
         )
-        self._part_body = self.model.body("part").id
+        self._part_body = self.model.body(self.PART).id
         self._part_pos0 = self.model.body_pos[self._part_body].copy()
+        self._slot_site, self._edge_site = self.SLOT, f"{self.PART}_edge"
         self.camera = SimCamera(self.model, self.data, cell, rng, self.hidden, faults)
         self.set_board_pose(board_pose if board_pose is not None else cell.board.pose.matrix())
         self.reset(q0 if q0 is not None else np.array(cell.home_q))
@@ -259,8 +264,8 @@ class MujocoRobot(ImpedanceCommands):
             torque = -sensor[4:7] + np.cross(sensor[7:10] - tcp, force)
         else:
             force = torque = np.zeros(3)
-        slot = self.data.site("slot")
-        edge = self.data.site("part_edge").xpos
+        slot = self.data.site(self._slot_site)
+        edge = self.data.site(self._edge_site).xpos
         R_slot = slot.xmat.reshape(3, 3)
         local = R_slot.T @ (edge - slot.xpos)
         slot = self.cell.slot
@@ -274,12 +279,34 @@ class MujocoRobot(ImpedanceCommands):
             local[:2].copy(),
             float(self._loop.peak_force[0]),
             bool(inside),
-            self.model.body_pos[self._part_body] - self._part_pos0,
+            self._grasp_offset(),
         )
+
+    def _grasp_offset(self) -> np.ndarray:
+        return self.model.body_pos[self._part_body] - self._part_pos0
+
+    # --- the gripper: the part of a single-part cell is fixed in the hand ---------------------
+
+    def grasp(self, width, speed, force, epsilon=GRASP_EPSILON) -> None:
+        """Refused: the part of a single-part cell is fixed in the hand (an assembly's scene
+        has the fingers: :class:`skills.robot.mujoco_assembly.AssemblyRobot`)."""
+        raise RobotError(
+            f"{self.cell.name}: this simulated hand holds its part fixed, with no fingers to "
+            "grasp; an assembly cell (cells/assembly.yaml) picks its parts"
+        )
+
+    def release(self, width, speed) -> None:
+        """Refused, as :meth:`grasp`."""
+        self.grasp(width, speed, 0.0)
+
+    def gripper(self) -> GripperState:
+        """The fingers on the part they hold fixed."""
+        width = self.cell.part.thickness
+        return GripperState(width, 0.08, True, MotionStatus.IDLE, "fixed in the hand")
 
     def slot_pose(self) -> np.ndarray:
         """Return the true slot frame in the base frame (for setting up scenes and scoring)."""
-        slot = self.data.site("slot")
+        slot = self.data.site(self._slot_site)
         return make_transform(slot.xmat.reshape(3, 3), slot.xpos)
 
     def close(self) -> None:

@@ -40,7 +40,9 @@ CONTACT = ContactParams()
 EDGE_RADIUS = 0.0002  # [m]
 
 PART_GROUP = 1  # collision bit of the part and hand
-BOARD_GROUP = 2  # collision bit of the board and slot
+BOARD_GROUP = 2  # collision bit of the board and slot (and an assembly's tray)
+FINGER_GROUP = 4  # collision bit of the fingers, in a scene where they hold the part
+BOARD_AFFINITY = PART_GROUP | FINGER_GROUP  # what the board and tray touch when fingers hold
 # Contact sensor output: count, net force and torque (base frame), centre of pressure.
 CONTACT_DATA = sum(
     1 << int(f)
@@ -72,10 +74,12 @@ def _geom(
     mass=None,
     material=None,
     kind=mujoco.mjtGeom.mjGEOM_BOX,
+    affinity=None,
+    friction=None,
 ):
     """Add a geom to ``body``: a box unless ``kind`` says otherwise, ``half`` its MuJoCo size
     (half-lengths for a box; radius and half-length for a capsule). It collides with the other
-    group when ``collide`` is a group bit."""
+    group when ``collide`` is a group bit (or with the groups of ``affinity``, if given)."""
     geom = body.add_geom()
     geom.name = name
     geom.type = kind
@@ -89,10 +93,10 @@ def _geom(
         geom.mass = mass
     if collide:
         geom.contype = collide
-        geom.conaffinity = (PART_GROUP | BOARD_GROUP) ^ collide
+        geom.conaffinity = (PART_GROUP | BOARD_GROUP) ^ collide if affinity is None else affinity
         geom.solref = CONTACT.solref
         geom.solimp = CONTACT.solimp
-        geom.friction = CONTACT.friction
+        geom.friction = CONTACT.friction if friction is None else friction
         geom.margin = CONTACT.margin
         geom.condim = CONTACT.condim
     else:
@@ -101,7 +105,9 @@ def _geom(
     return geom
 
 
-def _add_arm(spec: mujoco.MjSpec):
+def _add_arm(spec: mujoco.MjSpec, fingers: bool = False):
+    """Add the FR3 and its hand; ``fingers``: the hand's two fingers as actuated joints that
+    hold the part by friction (an assembly), else fixed shapes beside a part fixed in the hand."""
     parent = spec.worldbody.add_body(name="link0")
     geom = parent.add_geom(
         type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.06, 0.07, 0], pos=[0, 0, 0.07]
@@ -148,22 +154,23 @@ def _add_arm(spec: mujoco.MjSpec):
             seg.fromto = np.concatenate([np.zeros(3), end])
             seg.rgba, seg.contype, seg.conaffinity = [0.85, 0.85, 0.87, 1], 0, 0
     hand = parent.add_body(name="hand", pos=fr3.HAND_POS, quat=fr3.HAND_QUAT)
-    hand.mass = fr3.HAND_MASS
+    hand.mass = fr3.HAND_MASS - (2 * FINGER_MASS if fingers else 0.0)  # fingers: bodies of their own
     hand.ipos = fr3.HAND_COM
     hand.inertia = fr3.HAND_DIAG_INERTIA
     hand.explicitinertial = True
     _geom(
         hand, "hand_body", [0.03, 0.1, 0.03], [0, 0, 0.035], [0.9, 0.9, 0.92, 1], collide=PART_GROUP
     )
-    for side in (-1, 1):
-        _geom(
-            hand,
-            f"finger_{'lr'[side > 0]}",
-            [0.01, 0.009, 0.025],
-            [0, side * 0.011, 0.084],
-            [0.2, 0.2, 0.2, 1],
-            collide=0,
-        )
+    if not fingers:
+        for side in (-1, 1):
+            _geom(
+                hand,
+                f"finger_{'lr'[side > 0]}",
+                [0.01, 0.009, 0.025],
+                [0, side * 0.011, 0.084],
+                [0.2, 0.2, 0.2, 1],
+                collide=0,
+            )
     for link in fr3.LINKS:
         joint = spec.joint(link.name.replace("link", "joint"))
         act = spec.add_actuator(name=joint.name, target=joint.name)
@@ -171,7 +178,106 @@ def _add_arm(spec: mujoco.MjSpec):
         act.gainprm[0] = 1.0
         act.ctrlrange = [-link.torque_limit, link.torque_limit]
         act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+    if fingers:  # after the arm's: its torques are actuators 0-6, as the 1 kHz loop writes them
+        _add_fingers(spec, hand)
     return hand
+
+
+# The Franka Hand (docs/specs.md): two fingers on one drive, 0-0.04 m each (0.08 m stroke),
+# 0.015 kg each; the width servo below stands in for its controller.
+FINGER_STROKE = 0.04  # [m] per finger
+FINGER_MASS = 0.015  # [kg]
+FINGER_ARMATURE = 0.1  # [kg] the drive's inertia seen at a finger (the panda model's armature)
+FINGER_BASE = 0.0584  # [m] the fingers' joint origin along the hand's z (the Franka Hand's)
+PAD_HALF = (0.0085, 0.004, 0.0085)  # [m] the fingertip pad, 17 x 17 mm
+PAD_FRICTION = (0.8, 0.005, 0.0001)  # the pads' friction [C]: docs/specs.md
+WIDTH_KP = 5000.0  # [N/m] the width servo's stiffness on its set-point
+WIDTH_KV = 40.0  # [N s/m] near critical for the 0.06 kg the width moves
+WIDTH_BEYOND = 0.01  # [m] a grasp's set-point goes this far past closed: the force saturates
+GRASP_FORCE_MAX = 70.0  # [N] continuous grasp force
+# The pad-part contacts: MuJoCo's soft constraints let a share 1 - dmax of the force that
+# would accelerate a body through pass, which makes a held part creep through the fingers
+# (with the slot's 0.99, 4.6 mm under a 6 N push in 2 s: docs/simulation.md). The grip's
+# contacts keep the slot's stiffness and leak a hundredth of that.
+GRIP_SOLIMP = (0.99, 0.9999, 0.0005, 0.5, 2.0)
+
+
+def grip_pairs(spec: mujoco.MjSpec, part_body) -> None:
+    """Add the contact pairs of both finger pads with every geom of a free part."""
+    for geom in part_body.geoms:
+        for label in ("left", "right"):
+            pair = spec.add_pair()
+            pair.geomname1, pair.geomname2 = f"finger_{label}_pad", geom.name
+            pair.condim = 4
+            pair.friction = [PAD_FRICTION[0], PAD_FRICTION[0], PAD_FRICTION[1],
+                             PAD_FRICTION[2], PAD_FRICTION[2]]
+            pair.solref = CONTACT.solref
+            pair.solimp = GRIP_SOLIMP
+
+
+def _add_fingers(spec: mujoco.MjSpec, hand) -> None:
+    """The hand's fingers: two slide joints along the hand's y, kept equal (one drive), each
+    with a pad whose inner face is at the joint's position (the width is the two joints' sum),
+    and a force-limited servo on the width whose set-point moves at the commanded speed."""
+    tcp_z = fr3.TCP_OFFSET - FINGER_BASE
+    for side, label in ((1.0, "left"), (-1.0, "right")):
+        quat = (1, 0, 0, 0) if side > 0 else (0, 0, 0, 1)  # the right one turned about z
+        body = hand.add_body(name=f"finger_{label}", pos=[0, 0, FINGER_BASE], quat=quat)
+        body.mass = FINGER_MASS
+        body.inertia = [2.4e-6, 2.4e-6, 7.5e-7]
+        body.explicitinertial = True
+        joint = body.add_joint(name=f"finger_{label}", axis=[0, 1, 0])
+        joint.type = mujoco.mjtJoint.mjJNT_SLIDE
+        joint.range = [0.0, FINGER_STROKE]
+        joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+        joint.armature = FINGER_ARMATURE
+        joint.damping = [1.0, 0, 0]
+        pad = _geom(
+            body,
+            f"finger_{label}_pad",
+            list(PAD_HALF),
+            [0, PAD_HALF[1], tcp_z],
+            [0.15, 0.15, 0.15, 1],
+            collide=FINGER_GROUP,
+            affinity=BOARD_GROUP,  # the parts it holds: explicit pairs (grip_pairs)
+            friction=PAD_FRICTION,
+        )
+        pad.condim = 4  # the pad's area resists a turn about its normal
+        stem_h = (tcp_z - PAD_HALF[2]) / 2
+        _geom(
+            body,
+            f"finger_{label}_stem",
+            [0.0095, 0.005, stem_h],
+            [0, 0.002 + 0.005, stem_h],
+            [0.2, 0.2, 0.2, 1],
+            collide=FINGER_GROUP,
+            affinity=BOARD_GROUP,
+        )
+    equal = spec.add_equality()
+    equal.name = "fingers_together"
+    equal.type = mujoco.mjtEq.mjEQ_JOINT
+    equal.objtype = mujoco.mjtObj.mjOBJ_JOINT
+    equal.name1, equal.name2 = "finger_left", "finger_right"
+    equal.data[:5] = [0.0, 1.0, 0.0, 0.0, 0.0]  # left = right
+    tendon = spec.add_tendon(name="width")
+    tendon.wrap_joint("finger_left", 1.0)
+    tendon.wrap_joint("finger_right", 1.0)
+    act = spec.add_actuator(name="width", target="width")
+    act.trntype = mujoco.mjtTrn.mjTRN_TENDON
+    act.dyntype = mujoco.mjtDyn.mjDYN_INTEGRATOR  # ctrl: the set-point's speed [m/s]
+    act.gaintype = mujoco.mjtGain.mjGAIN_FIXED
+    act.biastype = mujoco.mjtBias.mjBIAS_AFFINE
+    act.gainprm[0] = WIDTH_KP
+    act.biasprm[:3] = [0.0, -WIDTH_KP, -WIDTH_KV]
+    act.actlimited = mujoco.mjtLimited.mjLIMITED_TRUE
+    act.actrange = [-WIDTH_BEYOND, 2 * FINGER_STROKE]
+    act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+    act.ctrlrange = [-0.1, 0.1]
+    act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+    act.forcerange = [-GRASP_FORCE_MAX, GRASP_FORCE_MAX]
+    for label in ("left", "right"):
+        exclude = spec.add_exclude()
+        exclude.bodyname1, exclude.bodyname2 = "hand", f"finger_{label}"
 
 
 def wrong_notch_offset(cell: Cell) -> float:
@@ -187,14 +293,27 @@ def wrong_notch_offset(cell: Cell) -> float:
     return part.notch_offset + (shift if abs(part.notch_offset + shift) < inside else -shift)
 
 
-def _add_part(spec: mujoco.MjSpec, hand, cell: Cell, faults: bool) -> None:
+def _add_part(
+    spec: mujoco.MjSpec, hand, cell: Cell, faults: bool, name: str = "part", free=None
+) -> None:
+    """Add the part: fixed in the hand (``free`` None), or a free body of its own at the 4x4
+    pose ``free`` [base frame] of its tool-point frame (where the tool point is when the part
+    sits in the hand as taught), held only by what it touches. Its geoms, site and contact
+    sensor are named after ``name``."""
     part = cell.part
     wrong = faults and cell.faults.wrong_part
     notch_offset = wrong_notch_offset(cell) if wrong else part.notch_offset
-    tcp = fr3.TCP_OFFSET
-    site = hand.add_site(name="tcp", pos=[0, 0, tcp])
-    site.size = [0.002, 0, 0]
-    body = hand.add_body(name="part")
+    if free is None:
+        tcp = fr3.TCP_OFFSET
+        site = hand.add_site(name="tcp", pos=[0, 0, tcp])
+        site.size = [0.002, 0, 0]
+        body = hand.add_body(name=name)
+        collide = {"collide": PART_GROUP}
+    else:
+        tcp = 0.0
+        body = spec.worldbody.add_body(name=name, pos=free[:3, 3], quat=_quat(free[:3, :3]))
+        body.add_freejoint(name=f"{name}_free")
+        collide = {"collide": PART_GROUP, "affinity": BOARD_GROUP | FINGER_GROUP}
     edge = tcp + part.tcp_to_edge
     top = edge - part.height
     upper = edge - part.notch_depth
@@ -202,17 +321,17 @@ def _add_part(spec: mujoco.MjSpec, hand, cell: Cell, faults: bool) -> None:
     mass_per_volume = part.mass / (part.width * part.thickness * part.height)
     half_t = part.thickness / 2
 
-    def piece(name, x0, x1, z0, z1):
+    def piece(label, x0, x1, z0, z1):
         half = [(x1 - x0) / 2, half_t, (z1 - z0) / 2]
         mass = mass_per_volume * 8 * half[0] * half[1] * half[2]
         _geom(
             body,
-            name,
+            label.replace("part", name, 1),
             half,
             [(x0 + x1) / 2, 0, (z0 + z1) / 2],
             green,
-            collide=PART_GROUP,
             mass=mass,
+            **collide,
         )
 
     w2, n0, n1 = (
@@ -225,43 +344,46 @@ def _add_part(spec: mujoco.MjSpec, hand, cell: Cell, faults: bool) -> None:
     piece("part_left", -w2, n0, upper, edge - r)
     piece("part_right", n1, w2, upper, edge - r)
     along_x = (np.sqrt(0.5), 0.0, np.sqrt(0.5), 0.0)  # a capsule's axis (its z) turned onto x
-    for name, x0, x1 in (("part_left", -w2, n0), ("part_right", n1, w2)):
+    for label, x0, x1 in (("part_left", -w2, n0), ("part_right", n1, w2)):
+        label = label.replace("part", name, 1)
         # the edge's last r: a flat strip between two rounded corners (capsules along x)
         half_x, centre = (x1 - x0) / 2, (x0 + x1) / 2
         strip = [half_x, half_t - r, r / 2]
         if strip[1] > 0:
             _geom(
                 body,
-                f"{name}_edge",
+                f"{label}_edge",
                 strip,
                 [centre, 0, edge - r / 2],
                 green,
-                collide=PART_GROUP,
+                **collide,
                 mass=mass_per_volume * 8 * strip[0] * strip[1] * strip[2],
             )
         for k, side in enumerate((-1.0, 1.0)):
             _geom(
                 body,
-                f"{name}_corner{k}",
+                f"{label}_corner{k}",
                 [r, half_x - r, 0],
                 [centre, side * (half_t - r), edge - r],
                 green,
-                collide=PART_GROUP,
+                **collide,
                 quat=along_x,
                 mass=mass_per_volume * 2 * half_x * r * r,
                 kind=mujoco.mjtGeom.mjGEOM_CAPSULE,
             )
-    body.add_site(name="part_edge", pos=[0, 0, edge]).size = [0.001, 0, 0]
+    body.add_site(name=f"{name}_edge", pos=[0, 0, edge]).size = [0.001, 0, 0]
     # The board's contact wrench on the part, summed inside mj_step (scoring only).
     contact = spec.add_sensor(
-        name="part_board_contact",
+        name=f"{name}_board_contact",
         type=mujoco.mjtSensor.mjSENS_CONTACT,
         objtype=mujoco.mjtObj.mjOBJ_XBODY,
-        objname="part",
+        objname=name,
         reftype=mujoco.mjtObj.mjOBJ_BODY,
         refname="board",
     )
     contact.intprm = [CONTACT_DATA, CONTACT_NETFORCE, 1]
+    if free is not None:
+        grip_pairs(spec, body)
 
 
 def slot_geoms(
@@ -324,7 +446,9 @@ def slot_geoms(
     return [(n, np.array(h, float), np.array(c_, float), r) for n, h, c_, r in boxes]
 
 
-def _add_board(spec: mujoco.MjSpec, cell: Cell, faults: bool) -> None:
+def _add_board(spec: mujoco.MjSpec, cell: Cell, faults: bool, slots=None) -> None:
+    """Add the board and its slot, or (``slots``: a list of (name prefix, cell)) the slots of
+    an assembly, each with its geoms and its site named after the prefix."""
     board = cell.board
     tex = spec.add_texture(name="board_tex", type=mujoco.mjtTexture.mjTEXTURE_2D)
     tex.file = str(cell.texture_path.resolve())
@@ -344,15 +468,21 @@ def _add_board(spec: mujoco.MjSpec, cell: Cell, faults: bool) -> None:
         [1, 1, 1, 1],
         collide=BOARD_GROUP,
         material="board_mat",
+        affinity=BOARD_AFFINITY if slots is not None else None,
     )
-    T_slot = board.slot_pose.matrix()
-    q_slot = _quat(T_slot[:3, :3])
-    dark = [0.12, 0.12, 0.14, 1]
-    for name, half, centre, (roll, pitch) in slot_geoms(cell, faults):
-        pos = T_slot[:3, :3] @ centre + T_slot[:3, 3]
-        R = T_slot[:3, :3] @ pose_matrix((0, 0, 0), np.degrees((roll, pitch, 0.0)))[:3, :3]
-        _geom(body, name, half, pos, dark, collide=BOARD_GROUP, quat=_quat(R))
-    body.add_site(name="slot", pos=T_slot[:3, 3], quat=q_slot).size = [0.001, 0, 0]
+    for prefix, slot_cell in slots if slots is not None else [("", cell)]:
+        T_slot = slot_cell.board.slot_pose.matrix()
+        q_slot = _quat(T_slot[:3, :3])
+        dark = [0.12, 0.12, 0.14, 1]
+        for name, half, centre, (roll, pitch) in slot_geoms(slot_cell, faults):
+            pos = T_slot[:3, :3] @ centre + T_slot[:3, 3]
+            R = T_slot[:3, :3] @ pose_matrix((0, 0, 0), np.degrees((roll, pitch, 0.0)))[:3, :3]
+            _geom(
+                body, f"{prefix}{name}", half, pos, dark, collide=BOARD_GROUP, quat=_quat(R),
+                affinity=BOARD_AFFINITY if slots is not None else None,
+            )
+        site = body.add_site(name=f"{prefix}slot", pos=T_slot[:3, 3], quat=q_slot)
+        site.size = [0.001, 0, 0]
 
 
 def _add_camera(spec: mujoco.MjSpec, hand, cell: Cell) -> None:
@@ -401,9 +531,13 @@ def _add_target(spec: mujoco.MjSpec, cell: Cell) -> None:
     )
 
 
-def build_spec(cell: Cell, faults: bool = False, calibration_target: bool = False) -> mujoco.MjSpec:
+def build_spec(
+    cell: Cell, faults: bool = False, calibration_target: bool = False, parts: bool = True
+) -> mujoco.MjSpec:
     """Return the MjSpec of a cell (not yet compiled); ``calibration_target``: with the cell's
-    ChArUco target (its ``calibration:`` section) in the scene.
+    ChArUco target (its ``calibration:`` section) in the scene; ``parts`` False: without the
+    part and the board, and with the hand's fingers actuated (an assembly adds the rest:
+    :mod:`skills.sim.assembly_scene`).
 
     Raises:
         ConfigError: the cell lacks what the simulator needs (:func:`require_simulation`).
@@ -433,10 +567,14 @@ def build_spec(cell: Cell, faults: bool = False, calibration_target: bool = Fals
     )
     floor.pos = [0, 0, -0.001]
     floor.contype, floor.conaffinity = 0, 0
-    hand = _add_arm(spec)
-    _add_part(spec, hand, cell, faults)
+    hand = _add_arm(spec, fingers=not parts)
+    if parts:
+        _add_part(spec, hand, cell, faults)
+    else:
+        hand.add_site(name="tcp", pos=[0, 0, fr3.TCP_OFFSET]).size = [0.002, 0, 0]
     _add_camera(spec, hand, cell)
-    _add_board(spec, cell, faults)
+    if parts:
+        _add_board(spec, cell, faults)
     if calibration_target:
         _add_target(spec, cell)
         # The hand is calibrated empty (a part in it would hide the target): the part stays in
