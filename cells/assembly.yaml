@@ -25,8 +25,8 @@ slots:                      # filled in this order
     pose: {xyz: [-0.0525, -0.0742, 0.0040], rpy_deg: [70, 0, -45]}
     pocket: m2
 
-tray:                       # a machined rack on a riser beside the board, fixed in the cell
-  pose: {xyz: [0.42, -0.27, 0.08], rpy_deg: [0, 0, 0]}
+tray:                       # a machined rack beside the board, fixed in the cell
+  pose: {xyz: [0.42, 0.27, 0.05], rpy_deg: [0, 0, 0]}
   size: [0.16, 0.18, 0.02]
   pockets:                  # each part stands on its insertion edge
     - name: dimm_a

@@ -77,12 +77,13 @@ def _jsonable(value):
     return str(value)
 
 
-def finish_run_folder(run_dir: Path, summary: dict, root, cell) -> None:
+def finish_run_folder(run_dir: Path, summary: dict, root, cell, wrench: bool = True) -> None:
     """Write a run folder's ``summary.json`` (with the versions) and its two pictures: force
-    and moment over time (``wrench.png``), the tree with each node's final status
-    (``tree.png``)."""
+    and moment over time (``wrench.png``; ``wrench`` False: the caller plots its own), the
+    tree with each node's final status (``tree.png``)."""
     write_json_atomic(Path(run_dir) / "summary.json", {**summary, "versions": versions()})
-    plot_wrench(Path(run_dir) / "log.jsonl", Path(run_dir) / "wrench.png", cell)
+    if wrench:
+        plot_wrench(Path(run_dir) / "log.jsonl", Path(run_dir) / "wrench.png", cell)
     plot_tree(root, Path(run_dir) / "tree.png")
 
 

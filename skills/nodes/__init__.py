@@ -8,6 +8,7 @@ from skills.nodes.move_via_recorded_transform import MoveViaRecordedTransform
 from skills.nodes.pbvs_rough_locate import PBVSRoughLocate
 from skills.nodes.residual_rl_fine_insert import ResidualRLFineInsert
 from skills.nodes.retreat import Retreat
+from skills.nodes.slots import Pick, PocketWasEmpty, Release, UseSlot
 from skills.nodes.spiral_search import SpiralSearch
 from skills.nodes.teach_capture import TeachCapture
 
@@ -24,6 +25,10 @@ NODE_TYPES = {
         IsInserted,
         DirectInsert,
         SpiralSearch,
+        UseSlot,
+        Pick,
+        Release,
+        PocketWasEmpty,
     )
 }
 

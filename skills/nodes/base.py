@@ -18,6 +18,7 @@ from skills.vision.frames import frame_problem
 
 Number = float | int  # ports a YAML or XML author may fill with 25 or 25.0
 CAMERA_RETRIES = 3  # unusable frames in a row a vision node waits through before it fails
+SLOT_OBJECTS = ("cell", "teach", "policy")  # in an assembly, each slot's own
 
 
 def number(description: str, default: float | None = None) -> PortInformation:
@@ -47,9 +48,25 @@ class SkillNode(BehaviourWithPorts):
 
     def __init__(self, name: str, behaviour_class_name: str | None = None, **kwargs: Any):
         super().__init__(name=name, behaviour_class_name=behaviour_class_name, **kwargs)
+        self.slots = None  # an assembly's slots (skills.nodes.slots.Slots), if the run has one
         self.robot = self.cell = self.rng = self.teach = self.policy = None
         self._deadline = np.inf
         self._port_error = ""
+
+    # In an assembly the cell, the teach data and the policy are those of the slot the tree
+    # is filling (UseSlot chose it), so the nodes made for one part work slot by slot.
+    cell = property(
+        lambda self: self.slots.current("cell") if self.slots else self._cell,
+        lambda self, value: setattr(self, "_cell", value),
+    )
+    teach = property(
+        lambda self: self.slots.current("teach") if self.slots else self._teach,
+        lambda self, value: setattr(self, "_teach", value),
+    )
+    policy = property(
+        lambda self: self.slots.current("policy") if self.slots else self._policy,
+        lambda self, value: setattr(self, "_policy", value),
+    )
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         """Make a bad port value a clean failure of the node: the arm held, the reason given
@@ -61,7 +78,10 @@ class SkillNode(BehaviourWithPorts):
 
     def setup(self, **kwargs: Any) -> None:
         """Take the runtime objects this node needs from ``tree.setup(**kwargs)``."""
+        self.slots = kwargs.get("slots")
         for name in self.NEEDS:
+            if self.slots is not None and name in SLOT_OBJECTS:
+                continue  # the slot's, once a UseSlot has chosen it
             if kwargs.get(name) is None:
                 raise SkillsError(f"{self.name}: tree.setup() was not given '{name}'")
             setattr(self, name, kwargs[name])
@@ -147,6 +167,10 @@ def _failing_on_bad_ports(method, name: str):
 
     @functools.wraps(method)
     def wrapper(self, *args, **kwargs):
+        if name == "update" and self.slots is not None and self.robot is not None:
+            dropped = self.slots.dropped(self.robot)
+            if dropped:
+                return self.fail(dropped)
         if name == "update" and self._port_error:
             message, self._port_error = self._port_error, ""
             if self.robot is not None:

@@ -273,6 +273,14 @@ class AssemblyRobot(MujocoRobot):
         T[:3, 3] = part.xpos
         return T
 
+    def drop_part(self, slot: str) -> None:
+        """Let ``slot``'s part slip out of the fingers: no friction left between the pads and
+        it (the ``dropped_part`` fault: a part grasped by its very edge, a worn pad)."""
+        prefix = f"{part_name(slot)}_"
+        for i in range(self.model.npair):
+            if self.model.geom(self.model.pair_geom2[i]).name.startswith(prefix):
+                self.model.pair_friction[i] = 0.0
+
     def seat_part(self, slot: str) -> None:
         """Put ``slot``'s part seated in its slot, at rest (setting up a scene to teach the
         slots after it, as an integrator teaches them in the order they are filled)."""
