@@ -9,6 +9,7 @@ picture and a summary with a result per part.
 
 from __future__ import annotations
 
+import contextlib
 import datetime
 import json
 from dataclasses import asdict, dataclass
@@ -206,6 +207,8 @@ def run_assembly(
     drop: str = "",
     model=None,
     write: bool = True,
+    robot: AssemblyRobot | None = None,
+    slots: Slots | None = None,
 ) -> AssemblyResult:
     """Run an assembly tree once on a fresh simulated cell; write the run folder.
 
@@ -219,18 +222,26 @@ def run_assembly(
             ``dropped_part`` fault).
         model: a compiled model to share (a study's; needs ``empty`` left out).
         write: write the run folder (a study writes its rows instead).
+        robot: a robot to reuse (a study's, one per worker; every trial resets it whole).
+        slots: the slots loaded once (:func:`load_slots`; a study's).
 
     Raises:
         SkillsError: bad tree, missing teach data or policy (the message says what to run).
     """
-    slots = load_slots(assembly, teach_dir, policy)
+    loaded = slots if slots is not None else load_slots(assembly, teach_dir, policy)
+    slots = Slots(assembly, loaded.teach, loaded.policy, loaded.picks)  # a fresh record
     py_trees.blackboard.Blackboard.clear()
     root = load_tree(tree_path)
     rng = np.random.default_rng(seed)
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     run_dir = new_folder(Path(runs_root), f"{assembly.name}-seed{seed}-{stamp}") if write else None
     robot_seed = slots.teach[assembly.slots[0]].robot_seed
-    with assembly_robot(assembly, robot_seed, rng, empty=empty, model=model) as robot:
+    if robot is None:
+        robot = assembly_robot(assembly, robot_seed, rng, empty=empty, model=model)
+        owned = robot
+    else:
+        owned = contextlib.nullcontext(robot)
+    with owned:
         cell = assembly.robot_cell
         if moved:
             board, offset = draw_board_pose(cell, rng)
@@ -239,6 +250,7 @@ def run_assembly(
         robot.set_board_pose(board)
         robot.reseed(rng)
         robot.reset(np.array(cell.home_q))
+        robot.activate(next(s for s in assembly.slots if s not in robot.empty))
         robot.place_parts(rng)
         tracker = _Tracker(robot, slots, drop)
         slots.on_change = tracker.activate

@@ -14,7 +14,7 @@ from skills.apps.cli import non_negative_int
 
 def main(argv=None, prog: str | None = None) -> int:
     parser = argparse.ArgumentParser(prog=prog, description=__doc__)
-    parser.add_argument("--study", choices=["ablation", "comparison"], required=True)
+    parser.add_argument("--study", choices=["ablation", "comparison", "assembly"], required=True)
     parser.add_argument("--cell", type=Path, default=Path("cells/ram.yaml"), help="cell YAML file")
     parser.add_argument("--trials", type=int, default=200, help="trials per row (and board)")
     parser.add_argument("--seed", type=non_negative_int, default=0, help="seed of the whole study")
@@ -32,6 +32,8 @@ def main(argv=None, prog: str | None = None) -> int:
     from skills.files import writing
     from skills.teach_data import load_teach
 
+    if args.study == "assembly":
+        return _assembly_study(args)
     cell = load_cell_or_report(args.cell)
     if cell is None:
         return 2
@@ -73,4 +75,49 @@ def _study(args, cell, stem) -> int:
     print(studies.force_check(rows, limit))
     if args.json:
         print(json.dumps({"rows": rows, "wall_s": round(wall, 1)}))
+    return 0
+
+
+def _assembly_study(args) -> int:
+    """The assembly study (:mod:`skills.apps.assembly_study`)."""
+    from skills import resources
+    from skills.apps import assembly_study as study
+    from skills.apps.assembly import load_slots
+    from skills.apps.cli import note_first_compile
+    from skills.assembly import is_assembly, load_assembly
+    from skills.errors import BusyError, SkillsError
+    from skills.files import writing
+
+    try:
+        path = resources.find("cells", args.cell)
+        if not is_assembly(path):
+            raise SkillsError(
+                f"{path}: --study assembly takes an assembly (cells/assembly.yaml), not a part cell"
+            )
+        assembly = load_assembly(path)
+        load_slots(assembly, policy=args.policy)
+    except SkillsError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    note_first_compile()
+    stem = args.out / f"assembly-{assembly.name}-seed{args.seed}"
+    try:
+        with writing(stem, "study"):
+            rows, wall = study.run_assembly_study(
+                assembly, args.trials, args.seed, args.workers, args.policy
+            )
+            summary = study.summarise(assembly, rows)
+            table = study.markdown(summary)
+            study.write_atomic(stem.with_suffix(".md"), table.encode())
+            study.write_csv(rows, stem.with_suffix(".csv"))
+    except BusyError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(table)
+    print(f"{len(rows)} trials in {wall:.0f} s; table {stem}.md, trials {stem}.csv")
+    failed = [r for r in rows if not r["success"]]
+    for r in failed:
+        print(f"  trial {r['trial']} (seed {r['seed']}): {r['reason']}")
+    if args.json:
+        print(json.dumps({"rows": summary, "wall_s": round(wall, 1)}))
     return 0

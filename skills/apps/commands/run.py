@@ -42,7 +42,8 @@ def _args(argv, prog=None):
         metavar="NAME=VALUE",
         help="inject a fault in simulation (repeatable): camera_dropout=0.3, camera_black=1, "
         "camera_saturated=1, depth_holes=0.5, slot_occluded=true, wrench_spikes=100 [N], "
-        "wrench_drift=2 [N/s] (docs/faults.md)",
+        "wrench_drift=2 [N/s]; an assembly's: empty_pocket=SLOT, dropped_part=SLOT "
+        "(docs/faults.md)",
     )
     parser.add_argument(
         "--motion-only",
@@ -78,6 +79,15 @@ def main(argv=None, prog: str | None = None) -> int:
     # without loading MuJoCo and numba
     from skills.apps.cli import load_cell_or_report, note_first_compile
 
+    from skills import resources
+    from skills.assembly import is_assembly
+
+    try:
+        found = resources.find("cells", args.cell)
+    except Exception:  # reported by load_cell_or_report below, in one line
+        found = None
+    if found is not None and is_assembly(found):
+        return _assembly(found, args)
     cell = load_cell_or_report(args.cell)
     if cell is None:
         return 2
@@ -235,6 +245,80 @@ def _tree(cell, args) -> int:
             "policy",
             "fault",
         )
+        print(json.dumps({k: getattr(result, k) for k in keys}))
+    return outcome_code(result.success, result.fault)
+
+
+ASSEMBLY_FAULTS = ("empty_pocket", "dropped_part")
+
+
+def _assembly(path, args) -> int:
+    """Run a tree over an assembly (``cells/assembly.yaml``): a result per part."""
+    from skills.apps.assembly import run_assembly
+    from skills.assembly import load_assembly
+    from skills.errors import SkillsError
+
+    if args.robot == "franka" or args.demo or args.motion_only:
+        print(
+            "error: an assembly runs in simulation, as a whole tree (no --robot franka, "
+            "--demo or --motion-only yet)",
+            file=sys.stderr,
+        )
+        return 2
+    try:
+        assembly = load_assembly(path)
+        faults = {"empty_pocket": [], "dropped_part": []}
+        for setting in args.fault:
+            name, _, slot = setting.partition("=")
+            if name not in ASSEMBLY_FAULTS:
+                raise SkillsError(
+                    f"--fault {setting}: an assembly takes {' and '.join(ASSEMBLY_FAULTS)}"
+                    " (=SLOT)"
+                )
+            if slot not in assembly.slots:
+                raise SkillsError(
+                    f"--fault {setting}: no slot '{slot}'; slots: {', '.join(assembly.slots)}"
+                )
+            faults[name].append(slot)
+        if len(faults["dropped_part"]) > 1:
+            raise SkillsError("--fault dropped_part: one slot per run")
+        if args.tree is not None:
+            from skills import resources
+
+            args.tree = resources.find("trees", args.tree)
+        result = run_assembly(
+            assembly,
+            args.tree,
+            args.seed,
+            args.runs,
+            args.policy,
+            moved=not args.fixed_board,
+            teach_dir=args.teach,
+            empty=tuple(faults["empty_pocket"]),
+            drop=(faults["dropped_part"] or [""])[0],
+        )
+    except SkillsError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    dx, dy, yaw = result.board_offset
+    print(
+        f"{'ASSEMBLED' if result.success else 'NOT ASSEMBLED'}: {result.seated} of "
+        f"{len(result.parts)} parts seated; board moved by ({dx * 1000:.1f}, {dy * 1000:.1f}) "
+        f"mm, {yaw:.1f} deg; {result.sim_s:.1f} s simulated in {result.wall_s:.1f} s"
+    )
+    for part in result.parts:
+        state = "seated" if part["success"] else (part["skipped"] or "not seated")
+        print(
+            f"  {part['name']}: {state}; depth {part['inserted_depth_mm']:.2f} mm, cycle "
+            f"{part['cycle_s']:.1f} s, peak force {part['max_contact_force_n']:.1f} N, slip "
+            f"{part['slip_mm']:.2f} mm"
+        )
+    print(f"tree: {result.message}")
+    if result.fault:
+        print(f"stopped by: {result.fault}")
+    print(f"run folder: {result.run_dir} (log-<slot>.jsonl, wrench-<slot>.png, tree.png)")
+    if args.json:
+        keys = ("success", "seated", "parts", "total_cycle_s", "run_dir", "message", "fault")
         print(json.dumps({k: getattr(result, k) for k in keys}))
     return outcome_code(result.success, result.fault)
 

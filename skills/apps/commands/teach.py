@@ -67,6 +67,15 @@ def main(argv=None, prog: str | None = None) -> int:
     from skills.errors import BusyError, RobotError, SkillsError
     from skills.teach_data import teach_folder
 
+    from skills import resources
+    from skills.assembly import is_assembly
+
+    try:
+        found = resources.find("cells", args.cell)
+    except SkillsError:
+        found = None  # load_cell_or_report says why, in one line
+    if found is not None and is_assembly(found):
+        return _assembly(found, args)
     cell = load_cell_or_report(args.cell)
     if cell is None:
         return 2
@@ -104,6 +113,36 @@ def main(argv=None, prog: str | None = None) -> int:
         return 1
     print(summary)
     print(f"saved: {saved} (picture: {saved / 'features.png'})")
+    return 0
+
+
+def _assembly(path: Path, args) -> int:
+    """Teach an assembly in simulation: every slot (with the part in the hand and the slots
+    before it filled) and the tray's pick poses."""
+    from skills.apps.assembly import teach_assembly_in_simulation, teach_root
+    from skills.apps.cli import refuse_installed
+    from skills.assembly import load_assembly
+    from skills.errors import BusyError, SkillsError
+    from skills.files import writing
+
+    if args.robot == "franka" or args.guide:
+        print(
+            "error: an assembly is taught in simulation here; on a Franka, teach each slot "
+            "by guiding (tools/teach.py --guide) with its part cell",
+            file=sys.stderr,
+        )
+        return 2
+    try:
+        assembly = load_assembly(path)
+        folder = args.out or teach_root(assembly)
+        refuse_installed(folder, "--out FOLDER")
+        with writing(folder, "teach data"):
+            saved, summary = teach_assembly_in_simulation(assembly, args.seed, folder, args.force)
+    except (BusyError, SkillsError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(summary)
+    print(f"saved: {saved} (a folder per slot, and tray.json)")
     return 0
 
 

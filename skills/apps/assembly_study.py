@@ -1,0 +1,162 @@
+"""The assembly study: the whole tree over an assembly, trial after trial, the board moved as in
+the comparison study (``tools/evaluate.py --study assembly --cell cells/assembly.yaml``).
+
+Each trial has its own seed (study seed, trial), and every trial resets the worker's robot
+whole, so the table is the same for any number of workers. A trial records, per part, the
+robot's verdict, the simulator's, the true peak force, the slip in the hand and the cycle time.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from skills import resources
+from skills.apps.assembly import load_slots, run_assembly
+from skills.apps.pool import WorkerPool
+from skills.assembly import Assembly, load_assembly
+from skills.files import write_atomic
+from skills.robot.mujoco_assembly import assembly_robot
+from skills.sim.assembly_scene import build_assembly_model
+
+STUDY_ROW = 7  # the assembly study's place in a trial seed (after the papers' ten rows)
+
+
+def trial_seed(seed: int, trial: int) -> list[int]:
+    """The entropy of one assembly trial's generator."""
+    return [seed, STUDY_ROW, 2, trial]
+
+
+class _Worker:
+    def __init__(self, path: str, policy: str | None, seed: int):
+        self.assembly = load_assembly(path)
+        self.slots = load_slots(self.assembly, policy=policy)
+        self.tree = resources.tree("assemble")
+        self.seed = seed
+        robot_seed = self.slots.teach[self.assembly.slots[0]].robot_seed
+        model = build_assembly_model(self.assembly)
+        self.robot = assembly_robot(self.assembly, robot_seed, model=model)
+
+    def run(self, trial: int) -> dict:
+        entropy = trial_seed(self.seed, trial)
+        result = run_assembly(
+            self.assembly,
+            self.tree,
+            entropy,
+            write=False,
+            robot=self.robot,
+            slots=self.slots,
+        )
+        row = {
+            "trial": trial,
+            "seed": "-".join(map(str, entropy)),
+            "success": result.success,
+            "seated": result.seated,
+            "sim_s": result.sim_s,
+            "reason": "" if result.success else result.message,
+        }
+        for part in result.parts:
+            name = part["name"]
+            for key in ("success", "seated_truth", "max_contact_force_n", "slip_mm", "cycle_s"):
+                row[f"{name}.{key}"] = part[key]
+        return row
+
+
+_WORKER: _Worker | None = None
+
+
+def _init(args) -> None:
+    global _WORKER
+    _WORKER = _Worker(*args)
+
+
+def _run(trial: int) -> dict:
+    return _WORKER.run(trial)
+
+
+def run_assembly_study(
+    assembly: Assembly, trials: int, seed: int, workers: int, policy: str | None = None
+) -> tuple[list[dict], float]:
+    """Run ``trials`` assembly trials in ``workers`` processes; return the rows, in order."""
+    wall = time.perf_counter()
+    done: list[dict] = []
+    with WorkerPool(workers, _init, ((assembly.path, policy, seed),)) as pool:
+        for row in pool.imap(_run, range(trials)):
+            done.append(row)
+            elapsed = time.perf_counter() - wall
+            eta = elapsed / len(done) * (trials - len(done))
+            sys.stderr.write(f"\r{len(done)}/{trials} trials, {elapsed:5.0f} s, ~{eta:4.0f} s left")
+            sys.stderr.flush()
+    sys.stderr.write("\n")
+    return done, time.perf_counter() - wall
+
+
+def summarise(assembly: Assembly, rows: list[dict]) -> list[dict]:
+    """One row per part, and one for the whole assembly."""
+    out = []
+    for slot in assembly.slots:
+        ok = [r[f"{slot}.success"] for r in rows]
+        truth = [r[f"{slot}.seated_truth"] for r in rows]
+        force = [r[f"{slot}.max_contact_force_n"] for r in rows]
+        slip = [r[f"{slot}.slip_mm"] for r in rows]
+        cycle = [r[f"{slot}.cycle_s"] for r in rows if r[f"{slot}.success"]]
+        limit = assembly.cells[slot].safety.max_force
+        out.append(
+            {
+                "name": slot,
+                "success": sum(ok),
+                "trials": len(rows),
+                "seated_truth": sum(truth),
+                "disagree": sum(a != b for a, b in zip(ok, truth, strict=True)),
+                "max_force_n": round(max(force), 1),
+                "over_force_limit": sum(f > limit for f in force),
+                "slip_mm_mean": round(float(np.mean(slip)), 3),
+                "slip_mm_max": round(float(np.max(slip)), 3),
+                "cycle_s_mean": round(float(np.mean(cycle)), 2) if cycle else 0.0,
+            }
+        )
+    out.append(
+        {
+            "name": "all parts",
+            "success": sum(r["success"] for r in rows),
+            "trials": len(rows),
+            "mean_sim_s": round(float(np.mean([r["sim_s"] for r in rows])), 2),
+        }
+    )
+    return out
+
+
+def markdown(rows: list[dict]) -> str:
+    """The study's table."""
+    lines = [
+        "| part | seated (robot) | seated (simulator) | disagree | peak force [N] | over limit "
+        "| slip mean / max [mm] | cycle mean [s] |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows[:-1]:
+        lines.append(
+            f"| {r['name']} | {r['success']}/{r['trials']} | {r['seated_truth']}/{r['trials']} "
+            f"| {r['disagree']} | {r['max_force_n']} | {r['over_force_limit']} "
+            f"| {r['slip_mm_mean']} / {r['slip_mm_max']} | {r['cycle_s_mean']} |"
+        )
+    last = rows[-1]
+    lines.append(
+        f"| **all parts** | **{last['success']}/{last['trials']}** | | | | | | "
+        f"{last['mean_sim_s']} (whole run) |"
+    )
+    return "\n".join(lines) + "\n"
+
+
+def write_csv(rows: list[dict], path: Path) -> Path:
+    """Every trial, one line each."""
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=list(rows[0]), lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    write_atomic(path, buffer.getvalue().encode())
+    return path
