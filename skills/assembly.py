@@ -179,6 +179,12 @@ def is_assembly(path: str | Path) -> bool:
     return isinstance(doc, dict) and "slots" in doc and "tray" in doc
 
 
+def part_cells(folder: str | Path) -> list[Path]:
+    """Return the part cell files of a folder of cells (its YAML files that are no
+    assembly), sorted."""
+    return [p for p in sorted(Path(folder).glob("*.yaml")) if not is_assembly(p)]
+
+
 def _slot_cell(part_cell: Cell, entry: SlotEntry, board: AssemblyBoard, folder: Path) -> Cell:
     """The part cell at this slot of the assembly's board (its taught views: from teach data)."""
     texture = str((folder / board.texture).resolve()) if board.texture else None

@@ -8,10 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from skills.assembly import part_cells
 from skills.cell import Cell, load_cell
 
 ROOT = Path(__file__).resolve().parents[1]
-CELLS = sorted((ROOT / "cells").glob("*.yaml"))
+CELLS = part_cells(ROOT / "cells")
 
 
 def ideal(cell: Cell, friction: float = 0.0) -> Cell:

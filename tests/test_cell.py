@@ -8,6 +8,8 @@ offending value and what is allowed. No MuJoCo.
 
 from __future__ import annotations
 
+from skills.assembly import part_cells
+
 import dataclasses
 import re
 import shutil
@@ -117,7 +119,7 @@ def fields_of(cls: type) -> str:
 # --------------------------------------------------------------------------- the cell files
 
 
-@pytest.mark.parametrize("path", sorted(CELLS.glob("*.yaml")), ids=lambda p: p.stem)
+@pytest.mark.parametrize("path", part_cells(CELLS), ids=lambda p: p.stem)
 def test_cell_file_loads(path: Path) -> None:
     cell = load_cell(path)
     assert dataclasses.is_dataclass(cell) and type(cell).__dataclass_params__.frozen

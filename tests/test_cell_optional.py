@@ -8,6 +8,8 @@ these tests builds a MuJoCo model (the conftest guard would fail them if one did
 
 from __future__ import annotations
 
+from skills.assembly import part_cells
+
 import dataclasses
 import functools
 from pathlib import Path
@@ -158,7 +160,7 @@ def test_the_defaults_cover_every_simulation_value() -> None:
 def test_the_robot_and_camera_defaults_are_both_shipped_cells(section: str) -> None:
     """The FR3's and the D435i's figures: the same for every part."""
     default = getattr(Uncertainty(), section)
-    for path in sorted(CELLS.glob("*.yaml")):
+    for path in part_cells(CELLS):
         assert getattr(load_cell(path).uncertainty, section) == default, path.stem
 
 
@@ -168,7 +170,7 @@ def test_the_default_grasp_error_is_the_rams() -> None:
     assert GraspError() != ssd.uncertainty.grasp  # the SSD's tray has less end play
 
 
-@pytest.mark.parametrize("path", sorted(CELLS.glob("*.yaml")), ids=lambda p: p.stem)
+@pytest.mark.parametrize("path", part_cells(CELLS), ids=lambda p: p.stem)
 def test_the_shipped_cells_use_no_default_but_faults(path: Path) -> None:
     """They keep their sections explicit: a changed default changes no shipped cell."""
 

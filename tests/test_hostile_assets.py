@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from skills.assembly import part_cells
+
 import re
 import shutil
 import struct
@@ -86,6 +88,6 @@ def test_a_device_is_refused(tmp_path):
 
 
 def test_the_shipped_cells_pass():
-    for cell in sorted((ROOT / "cells").glob("*.yaml")):
+    for cell in part_cells(ROOT / "cells"):
         assert re.search(r"texture: assets/", cell.read_text())
         load_cell(cell)

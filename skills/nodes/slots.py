@@ -229,7 +229,9 @@ class Release(SlotNode):
 
     def initialise(self) -> None:
         """Open, unless the part is not seated (then the hand keeps it, holding)."""
-        self._error = ""
+        self._error = self.slots.dropped(self.robot)  # gone before the release began
+        if self._error:
+            return
         if not self.param("inserted"):
             self._error = "the part is not seated: the hand keeps it (wire 'inserted')"
             self.robot.hold()
