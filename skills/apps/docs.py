@@ -22,10 +22,37 @@ cells comes from: [cells.md](cells.md).
 """
 
 
+ASSEMBLY_HEADER = """
+## Assembly file reference
+
+An assembly (`cells/assembly.yaml`) is a file of its own: the board its slots share, each slot
+with the part cell it takes, the tray of pockets the parts are picked from, and the grasp. A
+slot's part, slot geometry, contact, press and method constants are its part cell's; the robot
+(camera, controller, safety, reflexes, home pose) is the first slot's part cell's, and the part
+cells of one assembly must agree on it. Frames: the tray's top-surface centre (z up); a
+pocket's floor centre (z up out of it, x along it). Where each number comes from:
+[cells.md](cells.md#assemblies).
+
+| key | type | unit and limits | meaning |
+|---|---|---|---|
+"""
+
+
 def render() -> str:
     """Return the reference page."""
+    from skills.assembly import AssemblyFile
+
     rows = [r for r in describe_schema(Cell) if r[0] != "path"]
-    return HEADER + "".join(f"| `{k}` | {t} | {u} | {d} |\n" for k, t, u, d in rows)
+    page = HEADER + "".join(f"| `{k}` | {t} | {u} | {d} |\n" for k, t, u, d in rows)
+    from skills.assembly import Pocket, SlotEntry
+
+    rows = []
+    for row in describe_schema(AssemblyFile):  # a list's items: their keys under it
+        rows.append(row)
+        item = {"slots": SlotEntry, "tray.pockets": Pocket}.get(row[0])
+        if item is not None:
+            rows += describe_schema(item, f"{row[0]}[].")
+    return page + ASSEMBLY_HEADER + "".join(f"| `{k}` | {t} | {u} | {d} |\n" for k, t, u, d in rows)
 
 
 def main() -> int:
