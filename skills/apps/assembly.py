@@ -307,8 +307,8 @@ class _Tracker:
         self.robot.activate(slot)
 
     def _close(self, slot: str) -> None:
-        if slot in self.robot.empty:
-            return
+        if slot in self.robot.empty or slot not in self.slots.records:
+            return  # no part, or not yet worked on: nothing to score
         truth = self.robot.truth()
         self.peak[slot] = max(self.peak.get(slot, 0.0), truth.max_contact_force)
         self.depth[slot] = (truth.inserted_depth, truth.seated(self.robot.cell))

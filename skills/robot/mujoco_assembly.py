@@ -17,7 +17,7 @@ import numpy as np
 from skills.assembly import Assembly
 from skills.errors import RobotError
 from skills.robot.interface import GRASP_EPSILON, GripperState, MotionStatus
-from skills.robot.mujoco import MujocoRobot
+from skills.robot.mujoco import MujocoRobot, Truth
 from skills.sim import scene, uncertainty
 from skills.sim.assembly_scene import build_assembly_model, part_name, rest_pose
 from skills.transforms import inverse, pose_matrix
@@ -264,6 +264,14 @@ class AssemblyRobot(MujocoRobot):
 
     def _grasp_offset(self) -> np.ndarray:
         return self.part_in_tcp()[:3, 3].copy()
+
+    def truth(self) -> Truth:
+        """:meth:`MujocoRobot.truth` of the active slot's part (nothing, if its pocket is
+        empty: no part, no contact, no depth)."""
+        if self.active in self.empty:
+            zero = np.zeros(3)
+            return Truth(np.zeros(6), 0.0, np.zeros(2), 0.0, False, zero)
+        return super().truth()
 
     def part_pose(self, slot: str) -> np.ndarray:
         """Return the true 4x4 pose of ``slot``'s part's tool-point frame, base frame."""

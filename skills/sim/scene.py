@@ -232,6 +232,10 @@ def _add_fingers(spec: mujoco.MjSpec, hand) -> None:
         joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
         joint.armature = FINGER_ARMATURE
         joint.damping = [1.0, 0, 0]
+        # closed on nothing, the fingers stop at their stops: as stiff as a contact, so the
+        # width reads ~0 under the grasp force (the default, softer stop gave -9 mm)
+        joint.solref_limit = CONTACT.solref
+        joint.solimp_limit = CONTACT.solimp
         pad = _geom(
             body,
             f"finger_{label}_pad",
