@@ -20,6 +20,9 @@ late itself is libfranka's to report: it raises). This side watches the loop in 
 time that stops for ``stall_after`` + 1 s, or a control process that ends, is a fault too. After a
 fault the running command fails with the reason, and every later command fails at once until
 :meth:`recover`.
+
+The Franka Hand (:mod:`skills.robot.franka_hand`) has a process and a connection of its own,
+made by the first gripper call: an arm without a hand works until the gripper is used.
 """
 
 from __future__ import annotations
@@ -36,7 +39,14 @@ from skills.control import fr3, servo
 from skills.errors import RobotError
 from skills.robot import franka_loop as fl
 from skills.robot.commands import ImpedanceCommands
-from skills.robot.interface import MotionResult, MotionStatus, RobotState
+from skills.robot.franka_hand import FrankaHand
+from skills.robot.interface import (
+    GRASP_EPSILON,
+    GripperState,
+    MotionResult,
+    MotionStatus,
+    RobotState,
+)
 from skills.vision.frames import Camera, RGBDFrame
 
 LATE_AFTER = 0.002  # [s] a tick later than this after the last one is late
@@ -92,6 +102,7 @@ class FrankaRobot(ImpedanceCommands):
         self.cell = cell
         self.camera = camera
         self.host = host
+        self._hand = FrankaHand(host)  # connects on its first use
         self.stall_after = stall_after
         self.late_after = late_after
         f = cell.franka
@@ -319,6 +330,48 @@ class FrankaRobot(ImpedanceCommands):
         state = self.state()
         return self.camera.capture(state.pose_ee_in_base, state.time)
 
+    def grasp(
+        self, width: float, speed: float, force: float, epsilon: float = GRASP_EPSILON
+    ) -> None:
+        """Start a grasp (:meth:`skills.robot.interface.Robot.grasp`); return at once.
+
+        Raises:
+            RobotError: a value out of the Franka Hand's range (nothing is sent), a grasp,
+                release or homing still running (it is refused, not stopped), or a hand that
+                cannot be reached (the first gripper call connects).
+        """
+        self._hand.grasp(width, speed, force, epsilon)
+
+    def release(self, width: float, speed: float) -> None:
+        """Start opening the fingers to ``width`` [m] at ``speed`` [m/s]; return at once.
+
+        Raises:
+            RobotError: as :meth:`grasp`.
+        """
+        self._hand.release(width, speed)
+
+    def home_gripper(self) -> None:
+        """Start homing the hand (never done by itself: it opens the fingers fully, dropping
+        what they hold); return at once. :meth:`gripper` then gives the measured
+        ``max_width``, and the reason ``homed``.
+
+        Raises:
+            RobotError: a command still running, or a hand that cannot be reached.
+        """
+        self._hand.home()
+
+    def gripper(self) -> GripperState:
+        """Return the fingers as the hand last reported them, and the last command's status.
+
+        The width is read every 10 ms between commands; while one runs it is the width from
+        before it (libfranka's command holds the hand's process). Never waits, but the first
+        gripper call connects (0.4 s on franky-sim).
+
+        Raises:
+            RobotError: the hand cannot be reached.
+        """
+        return self._hand.state()
+
     def _end_session(self) -> None:
         if self._process.is_alive() and self._status[fl.RUNNING] > 0:
             self._status[fl.STOP] = 1.0
@@ -331,6 +384,7 @@ class FrankaRobot(ImpedanceCommands):
         if getattr(self, "_closed", True):
             return
         self._closed = True
+        self._hand.close()  # first: the arm holds still while a running grasp ends
         if self._guiding:  # never end a session compliant: stiff at the guided pose first
             self.hold()
         self._end_session()
