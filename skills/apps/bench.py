@@ -318,3 +318,45 @@ def bench_soak(cell: Cell, trials: int = 1000, tree: Path | None = None, progres
         "first": list(outcome(first)),
         "last": list(outcome(last)),
     }
+
+
+ASSEMBLY_WARM_UP = 5  # runs before memory settles (imports, compiled code, caches)
+
+
+def bench_assembly_soak(assembly, trials: int = 20, progress=None) -> dict:
+    """Run ``trials`` assemblies one after the other in this process, each as tools/run.py runs
+    one (a fresh simulated cell, trees/assemble.yaml, a run folder), and return the figures of
+    ``tools/bench.py soak --cell cells/assembly.yaml``: the first and the last use seed 0, the
+    growth is the memory after the last run less that after run ``ASSEMBLY_WARM_UP``."""
+    from skills.apps.assembly import run_assembly
+
+    tree = resources.tree("assemble")
+    seeds = [0, *range(1, trials - 1), 0] if trials > 1 else [0]
+    results, rss = [], []
+    wall = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="soak-") as runs:
+        for i, seed in enumerate(seeds):
+            r = run_assembly(assembly, tree, seed, Path(runs))
+            shutil.rmtree(r.run_dir, ignore_errors=True)
+            results.append(r)
+            rss.append(_rss_mb())
+            if progress is not None:
+                progress(i + 1, len(seeds), sum(x.success for x in results), time.perf_counter() - wall)
+
+    def outcome(r):
+        return (r.success, r.seated, r.total_cycle_s, r.sim_s)
+
+    return {
+        "trials": len(results),
+        "success": sum(r.success for r in results),
+        "parts_seated": sum(r.seated for r in results),
+        "rss_growth_mb": (
+            round(rss[-1] - rss[ASSEMBLY_WARM_UP - 1], 1) if len(rss) > ASSEMBLY_WARM_UP else None
+        ),
+        "rss_mb": round(rss[-1], 1),
+        "rss_max_mb": round(max(rss), 1),
+        "wall_s": round(time.perf_counter() - wall, 1),
+        "first_equals_last": outcome(results[0]) == outcome(results[-1]),
+        "first": list(outcome(results[0])),
+        "last": list(outcome(results[-1])),
+    }

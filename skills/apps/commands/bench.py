@@ -49,6 +49,15 @@ def main(argv=None, prog: str | None = None) -> int:
     from skills.apps.cli import load_cell_or_report, note_first_compile
     from skills.versions import versions, versions_line
 
+    from skills import resources
+    from skills.assembly import is_assembly
+
+    try:
+        found = resources.find("cells", args.cell)
+    except Exception:  # load_cell_or_report says why, in one line
+        found = None
+    if found is not None and is_assembly(found):
+        return _assembly_soak(found, args)
     cell = load_cell_or_report(args.cell)
     if cell is None:
         return 2
@@ -91,6 +100,36 @@ def main(argv=None, prog: str | None = None) -> int:
             return 2
     else:
         figures = bench_robot(cell, seconds=args.seconds or 5.0)
+    for key, value in figures.items():
+        print(f"{key:32s} {value}")
+    print(f"{'made with':32s} {versions_line()}")
+    if args.json:
+        print(json.dumps({**figures, "versions": versions()}))
+    return 0
+
+
+def _assembly_soak(path, args) -> int:
+    """``soak`` of an assembly: ``--trials`` assemblies in one process (default 20)."""
+    from skills.apps.bench import bench_assembly_soak
+    from skills.assembly import load_assembly
+    from skills.errors import SkillsError
+    from skills.versions import versions, versions_line
+
+    if args.what != "soak":
+        print("error: an assembly has only the soak benchmark", file=sys.stderr)
+        return 2
+    trials = args.trials if args.trials != 1000 else 20
+
+    def progress(done, total, success, wall):
+        print(f"\r{done}/{total} assemblies, {success} whole, {wall:.0f} s", end="",
+              file=sys.stderr, flush=True)
+
+    try:
+        figures = bench_assembly_soak(load_assembly(path), trials, progress=progress)
+    except SkillsError as exc:
+        print(f"\nerror: {exc}", file=sys.stderr)
+        return 2
+    print(file=sys.stderr)
     for key, value in figures.items():
         print(f"{key:32s} {value}")
     print(f"{'made with':32s} {versions_line()}")
