@@ -582,11 +582,6 @@ XML_ERRORS = [
         id="parallel-not-offered",
     ),
     pytest.param(
-        xml_tree('<SubTree ID="other"/> <!-- <- -->\n'),
-        ["unknown node type 'SubTree'", "in place"],
-        id="subtree-not-offered",
-    ),
-    pytest.param(
         xml_tree("<Sequence>\n<Retreat>\n</Sequence> <!-- <- -->\n"),
         ["invalid XML: mismatched tag"],
         id="malformed",
@@ -611,8 +606,11 @@ XML_ERRORS = [
     pytest.param('<tree ID="t"/>\n', ["the top element must be <root>, got <tree>"], id="not-root"),
     pytest.param(
         X + '<Include file="other.xml"/> <!-- <- -->\n</root>\n',
-        ["unknown element <Include> in <root>; valid: BehaviorTree, TreeNodesModel"],
-        id="include-not-offered",
+        [
+            "unknown element <Include> in <root>; valid: BehaviorTree, TreeNodesModel, include",
+            "did you mean 'include'",
+        ],
+        id="py-trees-include-not-offered",
     ),
     pytest.param(
         '<root main_tree_to_execute="main"> <!-- <- -->\n'
@@ -744,7 +742,8 @@ def test_py_trees_alone_lets_a_bad_constructor_value_pass(tmp_path):
 def test_strict_logger_turns_py_trees_warnings_into_config_errors(tmp_path, monkeypatch):
     from skills.trees import xml_tree as xml_loader
 
-    monkeypatch.setattr(xml_loader, "build_node", lambda *args: None)  # only py_trees' parser
+    unchecked = ET.fromstring('<Retry num_failures="abc"><Retreat/></Retry>')
+    monkeypatch.setattr(xml_loader, "check_tree", lambda *args: unchecked)  # py_trees' parser only
     path = _write(tmp_path, xml_tree('<Retry num_failures="abc"><Retreat/></Retry>\n'), ".xml")
     with pytest.raises(ConfigError, match=r"tree\.xml:4: py_trees cannot build the tree: .*abc"):
         load_xml_tree(path)

@@ -1,9 +1,9 @@
-"""The checks both tree formats pass, and the build of a checked node.
+"""The checks both tree formats pass, node by node.
 
 A tree file (YAML or BehaviorTree.CPP XML) is read into :class:`Element` values (type,
-attributes with their lines, children) by its own reader; :func:`build_node` checks each one
-(type, name, ports, arguments, children) and builds the py_trees node. So an error names the
-file, the line and the valid choices whichever format a tree is written in.
+attributes with their lines, children) by its own reader; :mod:`skills.trees.build` walks them,
+checking each one here (type, name, ports, arguments), so an error names the file, the line and
+the valid choices whichever format a tree is written in.
 
 py_trees' ``Timeout`` decorator is not offered: it measures wall-clock time, which in a
 simulation running many times faster than real time means nothing. Each node takes a
@@ -37,10 +37,10 @@ DECORATOR_ARGS = {"Retry": {"num_failures": int}, "Inverter": {}}
 KEY = re.compile(r"^\{([A-Za-z_][A-Za-z0-9_]*(?:/[A-Za-z_][A-Za-z0-9_]*)*)\}$")
 UUID = re.compile(r"_[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}$")
 _LITERAL_TYPES = (str, bool, int, float)
+SUBTREE = "SubTree"
 _NOT_OFFERED = {
     "Timeout": "py_trees' Timeout counts wall-clock time; every node takes a 'timeout' in "
     "robot time",
-    "SubTree": "write the subtree's nodes in place",
 }
 
 # what py_trees' parser raises, documented or not (NotImplementedError is a RuntimeError,
@@ -60,7 +60,7 @@ Values = dict[str, tuple[str, int]]  # key -> (text, line) of a node's ports or 
 
 def node_types() -> list[str]:
     """Return every type a tree may use."""
-    return [*COMPOSITES, *DECORATORS, *NODE_TYPES]
+    return [*COMPOSITES, *DECORATORS, SUBTREE, *NODE_TYPES]
 
 
 class File:
@@ -73,10 +73,13 @@ class File:
         return ConfigError(f"{self.path}:{line}: {message}")
 
 
-def choices(word: str, valid: list[str]) -> str:
+def close_match(word: str, valid: list[str]) -> str:
     close = difflib.get_close_matches(word, valid, n=1)
-    hint = f" (did you mean '{close[0]}'?)" if close else ""
-    return f"; valid: {', '.join(valid)}{hint}"
+    return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+def choices(word: str, valid: list[str]) -> str:
+    return f"; valid: {', '.join(valid)}{close_match(word, valid)}"
 
 
 def check_kind(kind: str, line: int, f: File) -> None:
@@ -122,41 +125,69 @@ def _literal(text: str, t, line: int, f: File, what: str):
     return value
 
 
-def _remap(cls, key: str, text: str, line: int, f: File, where: str) -> str:
-    """Return the blackboard key a port is wired to (a ``{key}`` or a constant's key)."""
-    ports_in, ports_out = cls.input_ports(), cls.output_ports()
+def parse_key(text: str, line: int, f: File, what: str) -> str | None:
+    """Return the key a ``{key}`` value names, or None for a literal.
+
+    Raises:
+        ConfigError: the value is empty, or has braces but is not a key.
+    """
     if not text.strip():
-        raise f.error(line, f"{where}: {key} has no value")
-    if "{" in text or "}" in text:
-        match = KEY.match(text)
-        if not match or CONST_PREFIX in text:
+        raise f.error(line, f"{what} has no value")
+    if "{" not in text and "}" not in text:
+        return None
+    match = KEY.match(text)
+    if not match or CONST_PREFIX in text:
+        raise f.error(
+            line,
+            f"{what}: '{text}' is not a blackboard key; write '{{name}}' "
+            "(letters, digits and _, parts joined by /)",
+        )
+    return match.group(1)
+
+
+def check_literal(cls, port: str, text: str, line: int, f: File, where: str, via=None) -> None:
+    """Check a literal a port reads: written on the node, or ``via`` a SubTree's remap (an
+    object with the ``label`` of that SubTree and the ``key`` it remaps)."""
+    what = f"{via.label}: {via.key}, read by {where} as {port}," if via else f"{where}: {port}"
+    if port in cls.output_ports():
+        if via:
             raise f.error(
                 line,
-                f"{where}: {key}: '{text}' is not a blackboard key; write '{{name}}' "
-                "(letters, digits and _, parts joined by /)",
+                f"{via.label}: {via.key} is the value '{text}', but {where} writes it (output "
+                f"'{port}'); remap it to a blackboard key like '{{{via.key}}}'",
             )
-        return "/" + match.group(1)
-    if key in ports_out:
-        raise f.error(line, f"{where}: output '{key}' needs a blackboard key like '{{{key}}}'")
-    port_type = ports_in[key].data_type
+        raise f.error(line, f"{where}: output '{port}' needs a blackboard key like '{{{port}}}'")
+    port_type = cls.input_ports()[port].data_type
     if not _takes_literal(port_type):
-        raise f.error(line, f"{where}: {key} takes a blackboard key like '{{{key}}}', not a value")
-    _literal(text, port_type, line, f, f"{where}: {key}")
-    return "/" + CONST_PREFIX + text.replace(".", DOT_REPLACEMENT)
+        raise f.error(line, f"{what} takes a blackboard key like '{{{port}}}', not a value")
+    _literal(text, port_type, line, f, what)
 
 
-def _leaf(kind: str, values: Values, line: int, f: File, where: str) -> dict[str, str]:
-    """Check a node's ports; return its port remappings."""
+def leaf(kind: str, values: Values, line: int, f: File, where: str, scope) -> dict[str, str]:
+    """Check a node's ports; return each port's value as the built tree has it: a literal's
+    text, or ``{key}`` with the key ``scope`` resolves it to (:class:`.subtrees.Scope`)."""
     cls = NODE_TYPES[kind]
-    remap = {k: _remap(cls, k, text, at, f, where) for k, (text, at) in values.items()}
+    ports = {}
+    for port, (text, at) in values.items():
+        key = parse_key(text, at, f, f"{where}: {port}")
+        if key is None:
+            check_literal(cls, port, text, at, f, where)
+            ports[port] = text
+            continue
+        bound = scope.resolve(key)
+        if isinstance(bound, str):
+            ports[port] = f"{{{bound}}}"
+        else:  # a literal a SubTree put in place of the key
+            check_literal(cls, port, bound.text, bound.line, bound.file, where, via=bound)
+            ports[port] = bound.text
     for port, info in cls.input_ports().items():
-        if info.required and not info.has_default and port not in remap:
+        if info.required and not info.has_default and port not in ports:
             about = f" ({info.description})" if info.description else ""
             raise f.error(line, f"{where}: missing required '{port}'{about}")
-    return remap
+    return ports
 
 
-def _arguments(kind: str, values: Values, line: int, f: File, where: str) -> dict:
+def arguments(kind: str, values: Values, line: int, f: File, where: str) -> dict:
     """Check a composite's or decorator's arguments; return its constructor's keywords."""
     kwargs = {"memory": True} if kind in COMPOSITES else {}
     if kind in COMPOSITES and "memory" in values:
@@ -202,56 +233,30 @@ class Element(typing.NamedTuple):
     children: list  # raw children, each turned into an Element by the format's reader
 
 
-def _claim_name(e: Element, f: File, siblings: set[str], named: set[str], prefix: str):
-    """Return the node's own name (or None) and its dotted name, as py_trees' XML parser names
-    nodes: its named ancestors' names and its own (or its type). Siblings must differ, and so
-    must named nodes across the tree."""
+def claim_name(
+    e: Element,
+    f: File,
+    siblings: set[str],
+    named: set[str],
+    prefix: str,
+    scope,
+    default: str | None = None,
+):
+    """Return the node's own name (or None), the name the built node is given (None: py_trees'
+    default) and its dotted name, as py_trees' XML parser names nodes: its named ancestors'
+    names and its own (or its ``default``, or its type). Inside a subtree instance every node
+    is named, after the instance (``scope.path``). Siblings must differ, and so must named
+    nodes across the tree."""
     name, line = e.attrs.get("name", (None, e.line))
-    if name is not None:
-        _check_name(name, line, f)
-    own = name or e.tag
+    if name is not None or default is not None:
+        _check_name(name if name is not None else default, line, f)
+    own = scope.name(name or default or e.tag)
+    given = own if name is not None or scope.path else None
     dotted = f"{prefix}.{own}" if prefix else own
-    if own in siblings or (name is not None and dotted in named):
+    if own in siblings or (given is not None and dotted in named):
         why = "side by side" if own in siblings else "under unnamed parents"
         raise f.error(line, f"two nodes named '{own}' {why}; rename one")
     siblings.add(own)
-    if name is not None:
+    if given is not None:
         named.add(dotted)
-    return name, dotted
-
-
-def build_node(raw, read, f: File, siblings: set[str], named: set[str], prefix: str, build: bool):
-    """Check a node and its children in file order; return its py_trees tree if ``build``.
-
-    ``read`` turns a raw node of the file's format into an :class:`Element`.
-    """
-    e: Element = read(raw)
-    kind, line = e.tag, e.line
-    check_kind(kind, line, f)
-    name, dotted = _claim_name(e, f, siblings, named, prefix)
-    where = node_label(kind, name)
-    values = {k: v for k, v in e.attrs.items() if k != "name"}
-    check_keys(kind, {k: at for k, (_, at) in values.items()}, f, where, "")
-    count = len(e.children)
-    if kind in NODE_TYPES:
-        remap = _leaf(kind, values, line, f, where)
-        if count:
-            raise f.error(line, f"{where}: a {kind} has no children")
-        if not build:
-            return None
-        behaviour = NODE_TYPES[kind](name=dotted, behaviour_class_name=kind)
-        behaviour.setup_ports(port_remappings=remap, subtree_namespace="/")
-        return behaviour
-    kwargs = _arguments(kind, values, line, f, where)
-    if kind in DECORATORS and count != 1:
-        raise f.error(line, f"{where}: a decorator takes exactly one child, got {count}")
-    if not count:
-        raise f.error(line, f"{where}: needs child nodes")
-    inner = (f"{prefix}.{name}" if prefix else name) if name is not None else prefix
-    names: set[str] = set()
-    children = [build_node(c, read, f, names, named, inner, build) for c in e.children]
-    if not build:
-        return None
-    if kind in DECORATORS:
-        return DECORATORS[kind](name=dotted, child=children[0], **kwargs)
-    return COMPOSITES[kind](name=dotted, children=children, **kwargs)
+    return name, given, dotted
