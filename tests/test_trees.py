@@ -79,6 +79,18 @@ def test_yaml_and_xml_trees_are_equal():
     assert yaml_tree[:3] == ("Sequence", "insert", True)
 
 
+def test_the_assembly_tree_is_the_same_in_yaml_and_xml(tmp_path):
+    yaml_tree = _structure_of(ROOT / "trees" / "assemble.yaml")
+    assert yaml_tree == _structure_of(ROOT / "trees" / "assemble.xml")
+    assert yaml_tree[:2] == ("Sequence", "fill the board")
+    changed = (ROOT / "trees" / "assemble.yaml").read_text().replace("slot: m2,", "slot: dimm_a,")
+    assert "slot: dimm_a," in changed
+    (tmp_path / "insert.yaml").write_text(INSERT_YAML.read_text())
+    other = tmp_path / "assemble.yaml"
+    other.write_text(changed)
+    assert _structure_of(other) != yaml_tree  # the slot literal is in the comparison
+
+
 @pytest.mark.parametrize(
     ("old", "new"),
     [
@@ -756,8 +768,9 @@ def test_parsed_nodes_log_without_raising():
     assert "a port message" in leaf_node.feedback_message
 
 
-def test_tree_nodes_model_lists_every_port():
-    model = ET.parse(INSERT_XML).getroot().find("TreeNodesModel")
+@pytest.mark.parametrize("xml", ["insert.xml", "assemble.xml"])
+def test_tree_nodes_model_lists_every_port(xml):
+    model = ET.parse(ROOT / "trees" / xml).getroot().find("TreeNodesModel")
     listed = {
         element.attrib["ID"]: (
             [p.attrib["name"] for p in element.findall("input_port")],
@@ -770,7 +783,7 @@ def test_tree_nodes_model_lists_every_port():
         for kind, cls in NODE_TYPES.items()
     }
     stale = {k: (listed.get(k), ports) for k, ports in declared.items() if listed.get(k) != ports}
-    assert not stale, f"trees/insert.xml's TreeNodesModel differs from the ports: {stale}"
+    assert not stale, f"trees/{xml}'s TreeNodesModel differs from the ports: {stale}"
     assert set(listed) == set(declared)
 
 

@@ -31,5 +31,9 @@
     <Action ID="DirectInsert"><input_port name="correction"/><input_port name="force"/><input_port name="timeout"/><output_port name="inserted"/><output_port name="depth"/></Action>
     <Action ID="SpiralSearch"><input_port name="correction"/><input_port name="force"/><input_port name="pitch"/><input_port name="speed"/><input_port name="radius"/><input_port name="timeout"/><output_port name="inserted"/><output_port name="depth"/></Action>
     <Action ID="TeachCapture"><input_port name="view"/><output_port name="frame"/></Action>
+    <Action ID="UseSlot"><input_port name="slot"/></Action>
+    <Action ID="Pick"><input_port name="speed"/><input_port name="timeout"/></Action>
+    <Action ID="Release"><input_port name="inserted"/><input_port name="back_off"/><input_port name="timeout"/></Action>
+    <Condition ID="PocketWasEmpty"><input_port name="skip"/></Condition>
   </TreeNodesModel>
 </root>
