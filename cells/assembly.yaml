@@ -49,7 +49,8 @@ tray:                       # a machined rack beside the board, fixed in the cel
       depth: 0.010
 
 gripper:
-  force: 40.0               # N; with the pads' friction 0.8, 64 N holds the part: over the 60 N safety stop
+  force: 70.0               # N, the hand's continuous force: the grip must hold the fine insert's moments (docs/cells.md)
+  fingertip: [0.08, 0.017]  # m, long fingertips: a DIMM pressed on one end must not turn in them
   speed: 0.05               # m/s
   open_width: 0.02          # m
   approach: 0.05            # m

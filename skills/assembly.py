@@ -85,9 +85,9 @@ class Tray:
 @dataclass(frozen=True)
 class GripperSettings:
     """How the Franka Hand picks (docs/specs.md: the hand's stroke 0.08 m, speed 0.05 m/s a
-    finger, grasp force 70 N continuous)."""
+    finger, grasp force 70 N continuous), and the fingertips it picks with."""
 
-    force: float = spec("grasp force, finger on part", "N", default=40.0, gt=0, le=70)
+    force: float = spec("grasp force, finger on part", "N", default=70.0, gt=0, le=70)
     speed: float = spec("closing and opening speed of the width", "m/s", default=0.05, gt=0, le=0.1)
     open_width: float = spec(
         "width the fingers open to above a pocket, and to let go", "m", default=0.02, gt=0, le=0.08
@@ -98,6 +98,12 @@ class GripperSettings:
         default=0.05,
         gt=0,
         le=0.3,
+    )
+    fingertip: tuple[float, float] = spec(
+        "the fingertips' pads: length along the part's edge, height along the tool axis "
+        "(the Franka Hand's fingertips are exchangeable; its own are 17 x 17 mm)",
+        "m",
+        default=(0.017, 0.017),
     )
     release_back_off: float = spec(
         "distance the hand backs off along the tool axis after letting go",
@@ -214,6 +220,13 @@ def load_assembly(path: str | Path) -> Assembly:
         from skills.cell import _check_asset
 
         _check_asset(folder, spec_.board.texture, "board.texture", src)
+    length, height = spec_.gripper.fingertip
+    if not (0.005 <= length <= 0.15 and 0.005 <= height <= 0.05):
+        raise src.error(
+            "gripper.fingertip",
+            f"must be [length, height] within [0.005, 0.15] x [0.005, 0.05] m, got "
+            f"[{length:g}, {height:g}]",
+        )
     names = [s.name for s in spec_.slots]
     for i, s in enumerate(spec_.slots):
         if not s.name.replace("_", "").isalnum():

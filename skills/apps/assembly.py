@@ -51,9 +51,11 @@ def _run_robot(robot, cap: float, done) -> None:
 
 def pick_by_hand(robot: AssemblyRobot, assembly: Assembly, slot: str) -> None:
     """Pick ``slot``'s part at its nominal pick pose, as the teach tree's hand would."""
+    from skills.nodes.slots import approach
+
     grip = assembly.spec.gripper
     T_pick = assembly.pick_pose(slot)
-    above = T_pick @ pose_matrix((0, 0, -grip.approach))
+    above = T_pick @ pose_matrix((0, 0, -approach(assembly, slot)))
     moving = lambda: robot.motion().status.value != "running"  # noqa: E731
     robot.release(grip.open_width, grip.speed)
     robot.move_to(above, 0.1)
@@ -142,7 +144,13 @@ def load_slots(assembly: Assembly, root: Path | None = None, policy: str | None 
         ConfigError: teach data or a policy missing or bad (the message says what to run).
     """
     root = Path(root) if root is not None else teach_root(assembly)
-    teach = {s: load_teach(assembly.cells[s], root / s) for s in assembly.slots}
+    teach = {}
+    for slot in assembly.slots:
+        folder = root / slot
+        if not (folder / "teach.json").exists():
+            hint = TEACH_COMMAND.format(path=assembly.path)
+            raise ConfigError(f"{folder}: no teach data for slot {slot}; make it with: {hint}")
+        teach[slot] = load_teach(assembly.cells[slot], folder)
     tables = {s: choose_policy(assembly.cells[s], policy) for s in assembly.slots}
     return Slots(assembly, teach, tables, load_picks(assembly, root))
 
@@ -153,12 +161,13 @@ class PartResult:
 
     name: str
     success: bool  # released after the robot's seated verdict
-    seated_truth: bool  # the simulator's depth reached the success depth
-    inserted_depth_mm: float
+    seated_truth: bool  # the simulator's depth reached the success depth, as the release began
+    inserted_depth_mm: float  # the simulator's depth then
     cycle_s: float  # robot time from the pick's start to the release's end (0: not reached)
     max_contact_force_n: float  # true peak force of the board on the part
     slip_mm: float  # the part's move in the hand from the grasp to the release (or the end)
     skipped: str = ""
+    depth_after_release_mm: float = 0.0  # where the part was when the tree left the slot
 
 
 @dataclass(frozen=True)
@@ -257,7 +266,14 @@ def run_assembly(
         header = {"assembly": assembly.path, "tree": str(tree_path), "seed": seed}
         logs = _SlotLogs(run_dir, header, slots) if write else None
         try:
-            result = run_tree(root, robot, {"rng": rng, "slots": slots}, log=logs, truth=tracker.truth)
+            result = run_tree(
+                root,
+                robot,
+                {"rng": rng, "slots": slots},
+                log=logs,
+                truth=tracker.record,
+                on_tick=tracker.tick,
+            )
         finally:
             if logs is not None:
                 logs.close()
@@ -299,7 +315,8 @@ class _Tracker:
         self.peak: dict[str, float] = {}
         self.grasped: dict[str, np.ndarray] = {}
         self.slip: dict[str, float] = {}
-        self.depth: dict[str, tuple[float, bool]] = {}
+        self.depth: dict[str, tuple[float, bool]] = {}  # as the release began
+        self.after: dict[str, float] = {}  # the depth when the tree left the slot
         self._dropped_at = None
 
     def activate(self, slot: str) -> None:
@@ -311,7 +328,9 @@ class _Tracker:
             return  # no part, or not yet worked on: nothing to score
         truth = self.robot.truth()
         self.peak[slot] = max(self.peak.get(slot, 0.0), truth.max_contact_force)
-        self.depth[slot] = (truth.inserted_depth, truth.seated(self.robot.cell))
+        self.after[slot] = truth.inserted_depth
+        if slot not in self.depth:  # never released: judged where it ended
+            self.depth[slot] = (truth.inserted_depth, truth.seated(self.robot.cell))
         if slot in self.grasped and slot not in self.slip:
             self.slip[slot] = self._moved(slot)
 
@@ -319,19 +338,31 @@ class _Tracker:
         delta = self.robot.part_in_tcp(slot)[:3, 3] - self.grasped[slot][:3, 3]
         return float(np.linalg.norm(delta))
 
-    def truth(self) -> dict:
+    def tick(self) -> None:
+        """After every tick: the grasp, the slip and the verdict's truth, and the drop fault."""
         robot, slot = self.robot, self.robot.active
         record = self.slots.records.get(slot)
         state = robot.gripper()
         if slot not in robot.empty:
             if state.holding and slot not in self.grasped:
                 self.grasped[slot] = robot.part_in_tcp(slot)
-            if slot in self.grasped and record is not None and not record.held and slot not in self.slip and state.status.value == "running":
-                self.slip[slot] = self._moved(slot)  # the release began: the slip is what it was
+            releasing = record is not None and not record.held and state.status.value == "running"
+            if slot in self.grasped and releasing and slot not in self.slip:
+                # the release began: the slip is what it was, and the part is judged as the
+                # robot judged it, in the hand (an M.2 card let go at its socket's 20 deg
+                # tilts down about the socket, as a real one does until it is screwed down)
+                self.slip[slot] = self._moved(slot)
+                t = robot.truth()
+                self.depth[slot] = (t.inserted_depth, t.seated(robot.cell))
             if slot == self.drop and record is not None and record.held and self._dropped_at is None:
                 self._dropped_at = robot.state().time + DROP_AFTER
             if self._dropped_at is not None and robot.state().time >= self._dropped_at:
                 robot.drop_part(slot)
+
+    def record(self) -> dict:
+        """The log line's truth (scoring only)."""
+        robot = self.robot
+        state = robot.gripper()
         t = robot.truth()
         return {
             "wrench": t.contact_wrench_ee,
@@ -359,4 +390,5 @@ class _Tracker:
             round(self.peak.get(slot, 0.0), 2),
             round(self.slip.get(slot, 0.0) * 1000, 3),
             record.skipped if record is not None else "",
+            round(self.after.get(slot, 0.0) * 1000, 3),
         )

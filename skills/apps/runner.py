@@ -128,6 +128,7 @@ def run_tree(
     log: JsonLog | None = None,
     on_change: Callable[[py_trees.behaviour.Behaviour], None] | None = None,
     truth: Callable[[], dict] | None = None,
+    on_tick: Callable[[], None] | None = None,
 ) -> RunResult:
     """Tick ``root`` until it ends, advancing ``robot`` by ``period`` between ticks.
 
@@ -140,6 +141,7 @@ def run_tree(
         log: where to write a line per tick.
         on_change: called with the root whenever a node's status changes.
         truth: simulator ground truth for the log (scoring only; never given to the nodes).
+        on_tick: called after every tick, log or not (a simulated run's scoring).
     """
     tree = py_trees.trees.BehaviourTree(root)
     tree.setup(timeout=py_trees.common.Duration.INFINITE, robot=robot, **setup)
@@ -151,6 +153,8 @@ def run_tree(
     while robot.state().time - start < max_sim_s:
         tree.tick()
         ticks += 1
+        if on_tick is not None:
+            on_tick()
         now = statuses(root)
         changed = {k: v for k, v in now.items() if last.get(k) != v}
         if changed and on_change is not None:

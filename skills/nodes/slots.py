@@ -23,6 +23,11 @@ from skills.transforms import pose_matrix
 DESCENT_SPEED = 0.02  # [m/s] the last stretch into the pocket and out of it: the part may touch
 LIFT_SPEED = 0.05  # [m/s]
 DROP_BACK_OFF = 0.03  # [m] the hand backs off this far along its tool axis when the part is gone
+# The impedance controller stops short of a goal by what joint friction holds against its
+# stiffness (up to ~0.5 mm at 3000 N/m). Before grasping, the set-point is moved on by what is
+# left, until the tool point is within PICK_ATOL of the taught pick (the FR3 repeats to 0.1 mm).
+PICK_ATOL = 0.0001  # [m]
+PICK_CORRECTIONS = 3
 
 
 @dataclass
@@ -95,6 +100,20 @@ class Slots:
         )
 
 
+CLEARANCE = 0.01  # [m] the fingertips pass this far over the tallest part in the tray
+
+
+def approach(assembly: Assembly, slot: str) -> float:
+    """How far above its pick pose the hand comes to and leaves ``slot``'s pocket, along the
+    tool axis [m]: the gripper's ``approach``, or more if the fingertips would not clear the
+    tallest part standing in the tray by :data:`CLEARANCE` (the tray is level: its parts
+    stand straight up, and the tool axis points down at a pick)."""
+    grip = assembly.spec.gripper
+    tallest = max(assembly.cells[s].part.height for s in assembly.slots)
+    fingertips = assembly.cells[slot].part.tcp_to_edge - grip.fingertip[1] / 2  # above the floor
+    return max(grip.approach, tallest + CLEARANCE - fingertips)
+
+
 class SlotNode(SkillNode):
     """Base of the nodes that need an assembly (abstract: no ports, not registered)."""
 
@@ -153,10 +172,21 @@ class Pick(SlotNode):
             return
         grip = slots.assembly.spec.gripper
         self._pick = slots.picks[self._slot]
-        self._above = self._pick @ pose_matrix((0.0, 0.0, -grip.approach))
+        self._above = self._pick @ pose_matrix((0.0, 0.0, -approach(slots.assembly, self._slot)))
         self.robot.release(grip.open_width, grip.speed)
-        self.robot.move_to(self._above, self.param("speed", self.cell.controller.max_velocity[0]))
-        self._leg = "above the pocket"
+        now = self.robot.state().pose_ee_in_base
+        self._speed = self.param("speed", self.cell.controller.max_velocity[0])
+        if now[2, 3] < self._above[2, 3] - 0.001:
+            # first straight up to the height that clears the tray's parts: a line from
+            # below it (from the board) could sweep the fingers through a tall part standing
+            # in its pocket
+            up = now.copy()
+            up[2, 3] = self._above[2, 3]
+            self.robot.move_to(up, self._speed)
+            self._leg = "up"
+        else:
+            self.robot.move_to(self._above, self._speed)
+            self._leg = "above the pocket"
         self.start_deadline(self.param("timeout"))
 
     def update(self) -> Status:
@@ -168,6 +198,15 @@ class Pick(SlotNode):
             return self.fail(f"{self._leg}: not done within {self.param('timeout')} s")
         grip = self.slots.assembly.spec.gripper
         pocket = self.slots.assembly.pockets[self._slot].name
+        if self._leg == "up":
+            done, error = self.motion_done()
+            if error:
+                return self.fail(f"up to the transfer height: {error}")
+            if not done:
+                return running(self, "up to the transfer height")
+            self.robot.move_to(self._above, self._speed)
+            self._leg = "above the pocket"
+            return running(self, f"above the pocket (pocket {pocket})")
         if self._leg in ("above the pocket", "descend", "lift"):
             done, error = self.motion_done()
             if error:
@@ -179,9 +218,15 @@ class Pick(SlotNode):
                 return running(self, f"{self._leg} (pocket {pocket})")
             if self._leg == "above the pocket":
                 self.robot.move_to(self._pick, DESCENT_SPEED)
-                self._leg = "descend"
+                self._leg, self._goal, self._corrections = "descend", self._pick.copy(), 0
                 return running(self, f"descending into pocket {pocket}")
             if self._leg == "descend":
+                left = self._pick[:3, 3] - self.robot.state().pose_ee_in_base[:3, 3]
+                if np.linalg.norm(left) > PICK_ATOL and self._corrections < PICK_CORRECTIONS:
+                    self._goal[:3, 3] += left  # the set-point on by what friction held back
+                    self._corrections += 1
+                    self.robot.move_to(self._goal, DESCENT_SPEED)
+                    return running(self, f"settling on the pick ({left * 1000} mm left)")
                 thickness = self.cell.part.thickness
                 # a width nearer closed than the part's thickness is nothing
                 self.robot.grasp(thickness, grip.speed, grip.force, thickness / 2)

@@ -82,6 +82,10 @@ def build_assembly_spec(assembly: Assembly, faults: bool = False, empty=()) -> m
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     spec.option.impratio = IMPRATIO
     hand = spec.body("hand")
+    length, height = assembly.spec.gripper.fingertip
+    for label in ("left", "right"):  # the assembly's fingertips, centred where the hand's are
+        pad = spec.geom(f"finger_{label}_pad")
+        pad.size = [length / 2, pad.size[1], height / 2]
     slots = [(f"{slot}_", assembly.cells[slot]) for slot in assembly.slots]
     scene._add_board(spec, cell, faults, slots=slots)
     _add_tray(spec, assembly)

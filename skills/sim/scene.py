@@ -193,13 +193,17 @@ PAD_HALF = (0.0085, 0.004, 0.0085)  # [m] the fingertip pad, 17 x 17 mm
 PAD_FRICTION = (0.8, 0.005, 0.0001)  # the pads' friction [C]: docs/specs.md
 WIDTH_KP = 5000.0  # [N/m] the width servo's stiffness on its set-point
 WIDTH_KV = 40.0  # [N s/m] near critical for the 0.06 kg the width moves
-WIDTH_BEYOND = 0.01  # [m] a grasp's set-point goes this far past closed: the force saturates
+WIDTH_BEYOND = 0.02  # [m] a grasp's set-point goes this far past closed: 5000 N/m x 20 mm
+# saturates the servo at any grasp force up to 100 N, whatever the part's thickness
 GRASP_FORCE_MAX = 70.0  # [N] continuous grasp force
-# The pad-part contacts: MuJoCo's soft constraints let a share 1 - dmax of the force that
-# would accelerate a body through pass, which makes a held part creep through the fingers
-# (with the slot's 0.99, 4.6 mm under a 6 N push in 2 s: docs/simulation.md). The grip's
-# contacts keep the slot's stiffness and leak a hundredth of that.
-GRIP_SOLIMP = (0.99, 0.9999, 0.0005, 0.5, 2.0)
+# The pad-part contacts: MuJoCo's soft constraints let a share 1 - d of the force that would
+# accelerate a body through, which makes a held part creep through the fingers (with the
+# slot's solimp, 4.6 mm under a 6 N push in 2 s: docs/simulation.md), and let the pads sink in
+# (0.2 mm into each face of a 0.8 mm card at 70 N: the width read 0.37 mm). The grip's pairs
+# leak a thousandth at any depth and reach full impedance within 0.1 mm: the pads sink 0.01 mm.
+GRIP_SOLIMP = (0.999, 0.9999, 0.0001, 0.5, 2.0)
+# ... and are as stiff as the 1 ms step allows (two steps)
+GRIP_SOLREF = (0.002, 1.0)
 
 
 def grip_pairs(spec: mujoco.MjSpec, part_body) -> None:
@@ -211,7 +215,7 @@ def grip_pairs(spec: mujoco.MjSpec, part_body) -> None:
             pair.condim = 4
             pair.friction = [PAD_FRICTION[0], PAD_FRICTION[0], PAD_FRICTION[1],
                              PAD_FRICTION[2], PAD_FRICTION[2]]
-            pair.solref = CONTACT.solref
+            pair.solref = GRIP_SOLREF
             pair.solimp = GRIP_SOLIMP
 
 
@@ -317,7 +321,7 @@ def _add_part(
         tcp = 0.0
         body = spec.worldbody.add_body(name=name, pos=free[:3, 3], quat=_quat(free[:3, :3]))
         body.add_freejoint(name=f"{name}_free")
-        collide = {"collide": PART_GROUP, "affinity": BOARD_GROUP | FINGER_GROUP}
+        collide = {"collide": PART_GROUP, "affinity": BOARD_GROUP}  # the pads: grip_pairs
     edge = tcp + part.tcp_to_edge
     top = edge - part.height
     upper = edge - part.notch_depth
