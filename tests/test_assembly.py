@@ -83,7 +83,8 @@ def _mutated(tmp_path: Path, old: str, new: str) -> Path:
         ("- name: dimm_b            #", "- name: dimm_a            #", "names two slots"),
         ("- name: m2\n      cell: ssd.yaml", "- name: m2\n      cell: ram.yaml", "does not fit"),
         ("end_play: 0.0010", "end_play: -0.001", "must be > 0"),
-        ("force: 40.0", "force: 200.0", "must be <= 70"),
+        ("force: 70.0", "force: 200.0", "must be <= 70"),
+        ("fingertip: [0.08, 0.017]", "fingertip: [0.5, 0.017]", "gripper.fingertip must be"),
     ],
 )
 def test_a_bad_assembly_is_one_located_line(tmp_path, old, new, says):
