@@ -24,7 +24,7 @@ import numpy as np
 from skills.cell import Board, Cell, Pose, Randomisation, Vec3, load_cell
 from skills.config import Source, parse, spec
 from skills.errors import ConfigError
-from skills.transforms import pose_matrix
+from skills.transforms import inverse, pose_matrix
 
 # A part cell's sections that describe the robot, not the part: one arm in one assembly.
 ROBOT_SECTIONS = ("camera", "calibration", "controller", "safety", "franka", "home_q")
@@ -201,8 +201,27 @@ def _slot_cell(part_cell: Cell, entry: SlotEntry, board: AssemblyBoard, folder: 
         texture=texture,
         randomisation=board.randomisation,
     )
-    taught = dataclasses.replace(part_cell.taught, global_view=None, detailed_view=None)
+    # The part cell's views, where it gives them, go with the slot: the same views of the slot
+    # (and the arm in the same turns) as the part was taught and trained with. Without them,
+    # teaching derives the views from the seat (skills.teach_views).
+    moved = {}
+    to_slot = entry.pose.matrix() @ inverse(part_cell.board.slot_pose.matrix())
+    for name in ("global_view", "detailed_view"):
+        view = getattr(part_cell.taught, name)
+        if view is not None:
+            moved[name] = pose_record_of(to_slot @ view.matrix())
+        else:
+            moved[name] = None
+    taught = dataclasses.replace(part_cell.taught, **moved)
     return dataclasses.replace(part_cell, board=new_board, taught=taught)
+
+
+def pose_record_of(T: np.ndarray) -> Pose:
+    """The :class:`Pose` of a 4x4 transform (xyz [m], fixed-axis roll, pitch, yaw [deg])."""
+    from skills.transforms import pose_record
+
+    record = pose_record(T)
+    return Pose(tuple(record["xyz"]), tuple(record["rpy_deg"]))
 
 
 def load_assembly(path: str | Path) -> Assembly:

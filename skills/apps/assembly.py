@@ -23,7 +23,7 @@ from skills.apps.trial import draw_board_pose
 from skills.assembly import Assembly
 from skills.errors import ConfigError, SkillsError
 from skills.files import new_folder, write_json_atomic
-from skills.nodes.poses import TaughtPoses
+from skills.nodes.poses import TaughtPoses, taught_pose
 from skills.nodes.slots import Slots
 from skills.rl.qtable import choose_policy
 from skills.robot.mujoco_assembly import AssemblyRobot, assembly_robot
@@ -99,8 +99,16 @@ def teach_assembly_in_simulation(
             T_seat = cell.board.pose.matrix() @ cell.seated_in_board()
             try:
                 pick_by_hand(robot, assembly, slot)
-                views = derive_views(cell, T_seat)
-                poses = TaughtPoses(views.global_, views.detailed, T_seat)
+                if cell.taught.global_view is not None and cell.taught.detailed_view is not None:
+                    # the part cell's views, moved with the slot (skills.assembly)
+                    poses = TaughtPoses(
+                        taught_pose("global_view", cell, None),
+                        taught_pose("detailed_view", cell, None),
+                        T_seat,
+                    )
+                else:
+                    views = derive_views(cell, T_seat)
+                    poses = TaughtPoses(views.global_, views.detailed, T_seat)
                 frames = capture(robot, cell, poses, ("global", "detailed"))
             except SkillsError as exc:
                 raise SkillsError(f"teaching slot {slot}: {exc}") from None
