@@ -278,3 +278,22 @@ def test_a_dropped_part_fails_the_next_node_and_backs_off(robot, slots):
 def test_slot_nodes_need_an_assembly(ram_robot, ram_cell):
     with pytest.raises(Exception, match="needs an assembly"):
         _node(Pick, "pick").setup(robot=ram_robot, cell=ram_cell)
+
+
+@pytest.mark.parametrize(
+    ("text", "says"),
+    [
+        (None, "no teach data for the tray"),
+        ('{"format": "skills.tray", "assembly": "other", "picks": {}}', "not the tray teach data"),
+        ('{"format": "skills.tray", "assembly": "assembly", "picks": {"dimm_a": [1]}}', "unreadable"),
+        ("not json", "unreadable"),
+    ],
+)
+def test_bad_tray_teach_data_says_how_to_teach_it(assembly, tmp_path, text, says):
+    from skills.apps.assembly import load_picks
+
+    if text is not None:
+        (tmp_path / "tray.json").write_text(text)
+    with pytest.raises(ConfigError, match=says) as err:
+        load_picks(assembly, tmp_path)
+    assert "tools/teach.py --cell" in str(err.value)

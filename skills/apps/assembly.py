@@ -10,6 +10,7 @@ picture and a summary with a result per part.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import datetime
 import json
 from dataclasses import asdict, dataclass
@@ -18,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import py_trees
 
-from skills.apps.runner import JsonLog, finish_run_folder, run_tree
+from skills.apps.runner import MAX_SIM_S, JsonLog, finish_run_folder, run_tree
 from skills.apps.trial import draw_board_pose
 from skills.assembly import Assembly
 from skills.errors import ConfigError, SkillsError
@@ -226,6 +227,8 @@ def run_assembly(
     write: bool = True,
     robot: AssemblyRobot | None = None,
     slots: Slots | None = None,
+    max_steps: int | None = None,
+    cap: float = MAX_SIM_S,
 ) -> AssemblyResult:
     """Run an assembly tree once on a fresh simulated cell; write the run folder.
 
@@ -241,10 +244,19 @@ def run_assembly(
         write: write the run folder (a study writes its rows instead).
         robot: a robot to reuse (a study's, one per worker; every trial resets it whole).
         slots: the slots loaded once (:func:`load_slots`; a study's).
+        max_steps: every slot's fine-insert step limit (the cells' ``rl.eval_max_steps``
+            otherwise); the assembly study lifts it as the comparison study does.
+        cap: the run's robot-time cap [s].
 
     Raises:
         SkillsError: bad tree, missing teach data or policy (the message says what to run).
     """
+    if max_steps is not None:
+        cells = {
+            name: dataclasses.replace(c, rl=dataclasses.replace(c.rl, eval_max_steps=max_steps))
+            for name, c in assembly.cells.items()
+        }
+        assembly = dataclasses.replace(assembly, cells=cells)
     loaded = slots if slots is not None else load_slots(assembly, teach_dir, policy)
     slots = Slots(assembly, loaded.teach, loaded.policy, loaded.picks)  # a fresh record
     py_trees.blackboard.Blackboard.clear()
@@ -281,6 +293,7 @@ def run_assembly(
                 log=logs,
                 truth=tracker.record,
                 on_tick=tracker.tick,
+                max_sim_s=cap,
             )
         finally:
             if logs is not None:

@@ -19,12 +19,14 @@ import numpy as np
 from skills import resources
 from skills.apps.assembly import load_slots, run_assembly
 from skills.apps.pool import WorkerPool
+from skills.apps.studies import TRIAL_CAP
 from skills.assembly import Assembly, load_assembly
 from skills.files import write_atomic
 from skills.robot.mujoco_assembly import assembly_robot
 from skills.sim.assembly_scene import build_assembly_model
 
 STUDY_ROW = 7  # the assembly study's place in a trial seed (after the papers' ten rows)
+UNLIMITED = 1000  # the comparison study's fine insert: no step limit but the time cap
 
 
 def trial_seed(seed: int, trial: int) -> list[int]:
@@ -33,17 +35,18 @@ def trial_seed(seed: int, trial: int) -> list[int]:
 
 
 class _Worker:
-    def __init__(self, path: str, policy: str | None, seed: int):
+    def __init__(self, path: str, policy: str | None, seed: int, max_steps: int | None):
         self.assembly = load_assembly(path)
         self.slots = load_slots(self.assembly, policy=policy)
         self.tree = resources.tree("assemble")
-        self.seed = seed
+        self.seed, self.max_steps = seed, max_steps
         robot_seed = self.slots.teach[self.assembly.slots[0]].robot_seed
         model = build_assembly_model(self.assembly)
         self.robot = assembly_robot(self.assembly, robot_seed, model=model)
 
     def run(self, trial: int) -> dict:
         entropy = trial_seed(self.seed, trial)
+        # The comparison study's rules, slot by slot: no step limit, only the time cap.
         result = run_assembly(
             self.assembly,
             self.tree,
@@ -51,6 +54,8 @@ class _Worker:
             write=False,
             robot=self.robot,
             slots=self.slots,
+            max_steps=self.max_steps,
+            cap=TRIAL_CAP * len(self.assembly.slots),
         )
         row = {
             "trial": trial,
@@ -80,12 +85,21 @@ def _run(trial: int) -> dict:
 
 
 def run_assembly_study(
-    assembly: Assembly, trials: int, seed: int, workers: int, policy: str | None = None
+    assembly: Assembly,
+    trials: int,
+    seed: int,
+    workers: int,
+    policy: str | None = None,
+    max_steps: int | None = UNLIMITED,
 ) -> tuple[list[dict], float]:
-    """Run ``trials`` assembly trials in ``workers`` processes; return the rows, in order."""
+    """Run ``trials`` assembly trials in ``workers`` processes; return the rows, in order.
+
+    ``max_steps``: each fine insert's step limit; by default none, as the comparison study
+    (each attempt is still capped in robot time); None: the cells' own (the shipped tree's
+    ``tools/run.py`` run)."""
     wall = time.perf_counter()
     done: list[dict] = []
-    with WorkerPool(workers, _init, ((assembly.path, policy, seed),)) as pool:
+    with WorkerPool(workers, _init, ((assembly.path, policy, seed, max_steps),)) as pool:
         for row in pool.imap(_run, range(trials)):
             done.append(row)
             elapsed = time.perf_counter() - wall

@@ -22,6 +22,12 @@ def main(argv=None, prog: str | None = None) -> int:
     parser.add_argument("--policy", help="policy file or 'hand-made' (default: the cell's)")
     parser.add_argument("--out", type=Path, default=Path("runs/studies"), help="output folder")
     parser.add_argument("--json", action="store_true", help="print one JSON object last")
+    parser.add_argument(
+        "--step-limit",
+        action="store_true",
+        help="assembly: each fine insert stops at its cell's rl.eval_max_steps, as tools/run.py "
+        "runs the tree (default: no step limit, as the comparison study)",
+    )
     args = parser.parse_args(argv)
     if args.trials < 1 or args.workers < 1:
         parser.error("--trials and --workers must be positive")
@@ -100,11 +106,17 @@ def _assembly_study(args) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     note_first_compile()
-    stem = args.out / f"assembly-{assembly.name}-seed{args.seed}"
+    suffix = "-step-limit" if args.step_limit else ""
+    stem = args.out / f"assembly-{assembly.name}-seed{args.seed}{suffix}"
     try:
         with writing(stem, "study"):
             rows, wall = study.run_assembly_study(
-                assembly, args.trials, args.seed, args.workers, args.policy
+                assembly,
+                args.trials,
+                args.seed,
+                args.workers,
+                args.policy,
+                None if args.step_limit else study.UNLIMITED,
             )
             summary = study.summarise(assembly, rows)
             table = study.markdown(summary)
