@@ -31,6 +31,8 @@ def main(argv=None, prog: str | None = None) -> int:
     args = parser.parse_args(argv)
     if args.trials < 1 or args.workers < 1:
         parser.error("--trials and --workers must be positive")
+    if args.step_limit and args.study != "assembly":
+        parser.error("--step-limit is an option of --study assembly")
     # imported once the arguments are good: --help and a bad argument answer at once,
     # without loading MuJoCo and numba
     from skills.apps.cli import load_cell_or_report, note_first_compile
