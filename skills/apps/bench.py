@@ -279,19 +279,8 @@ def bench_soak(cell: Cell, trials: int = 1000, tree: Path | None = None, progres
     removed once read, so the disk does not fill.
     """
     tree_path = Path(tree) if tree is not None else resources.tree("insert")
-    seeds = [0, *range(1, trials - 1), 0] if trials > 1 else [0]
-    results, rss = [], []
     wall = time.perf_counter()
-    with tempfile.TemporaryDirectory(prefix="soak-") as runs:
-        for i, seed in enumerate(seeds):
-            r = run_insertion(cell, tree_path, seed, Path(runs))
-            shutil.rmtree(r.run_dir, ignore_errors=True)
-            results.append(r)
-            rss.append(_rss_mb())
-            if progress is not None:
-                progress(
-                    i + 1, len(seeds), sum(x.success for x in results), time.perf_counter() - wall
-                )
+    results, rss = _shift(lambda seed, runs: run_insertion(cell, tree_path, seed, runs), trials, progress)
     first, last = results[0], results[-1]
 
     def outcome(r):
@@ -320,6 +309,24 @@ def bench_soak(cell: Cell, trials: int = 1000, tree: Path | None = None, progres
     }
 
 
+def _shift(run, trials: int, progress) -> tuple[list, list[float]]:
+    """Run ``run(seed, runs_folder)`` ``trials`` times in this process, seed 0 first and last,
+    each run's folder removed once read; return the results and the memory after each [MB]."""
+    seeds = [0, *range(1, trials - 1), 0] if trials > 1 else [0]
+    results, rss = [], []
+    wall = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="soak-") as runs:
+        for i, seed in enumerate(seeds):
+            r = run(seed, Path(runs))
+            shutil.rmtree(r.run_dir, ignore_errors=True)
+            results.append(r)
+            rss.append(_rss_mb())
+            if progress is not None:
+                done = sum(x.success for x in results)
+                progress(i + 1, len(seeds), done, time.perf_counter() - wall)
+    return results, rss
+
+
 ASSEMBLY_WARM_UP = 5  # runs before memory settles (imports, compiled code, caches)
 
 
@@ -331,17 +338,8 @@ def bench_assembly_soak(assembly, trials: int = 20, progress=None) -> dict:
     from skills.apps.assembly import run_assembly
 
     tree = resources.tree("assemble")
-    seeds = [0, *range(1, trials - 1), 0] if trials > 1 else [0]
-    results, rss = [], []
     wall = time.perf_counter()
-    with tempfile.TemporaryDirectory(prefix="soak-") as runs:
-        for i, seed in enumerate(seeds):
-            r = run_assembly(assembly, tree, seed, Path(runs))
-            shutil.rmtree(r.run_dir, ignore_errors=True)
-            results.append(r)
-            rss.append(_rss_mb())
-            if progress is not None:
-                progress(i + 1, len(seeds), sum(x.success for x in results), time.perf_counter() - wall)
+    results, rss = _shift(lambda seed, runs: run_assembly(assembly, tree, seed, runs), trials, progress)
 
     def outcome(r):
         return (r.success, r.seated, r.total_cycle_s, r.sim_s)

@@ -130,6 +130,16 @@ class SlotNode(SkillNode):
                 "cells/assembly.yaml), not a single-part cell"
             )
 
+    def stopped(self) -> Status | None:
+        """FAILURE if the node could not start (``_error``) or ran past its deadline (the
+        arm then holds); None to go on."""
+        if self._error:
+            return self.fail(self._error)
+        if self.past_deadline():
+            self.robot.hold()
+            return self.fail(f"{self._leg}: not done within {self.param('timeout')} s")
+        return None
+
 
 class UseSlot(SlotNode):
     """Choose the slot the nodes after it fill: its cell, teach data and policy."""
@@ -191,11 +201,9 @@ class Pick(SlotNode):
 
     def update(self) -> Status:
         """Step through the legs; SUCCESS once lifted holding the part."""
-        if self._error:
-            return self.fail(self._error)
-        if self.past_deadline():
-            self.robot.hold()
-            return self.fail(f"{self._leg}: not done within {self.param('timeout')} s")
+        stopped = self.stopped()
+        if stopped:
+            return stopped
         grip = self.slots.assembly.spec.gripper
         pocket = self.slots.assembly.pockets[self._slot].name
         if self._leg == "up":
@@ -289,11 +297,9 @@ class Release(SlotNode):
 
     def update(self) -> Status:
         """SUCCESS once open and backed off."""
-        if self._error:
-            return self.fail(self._error)
-        if self.past_deadline():
-            self.robot.hold()
-            return self.fail(f"release not done within {self.param('timeout')} s ({self._leg})")
+        stopped = self.stopped()
+        if stopped:
+            return stopped
         if self._leg == "open":
             fingers = self.robot.gripper()
             if fingers.status.value == "running":

@@ -100,12 +100,7 @@ def main(argv=None, prog: str | None = None) -> int:
             return 2
     else:
         figures = bench_robot(cell, seconds=args.seconds or 5.0)
-    for key, value in figures.items():
-        print(f"{key:32s} {value}")
-    print(f"{'made with':32s} {versions_line()}")
-    if args.json:
-        print(json.dumps({**figures, "versions": versions()}))
-    return 0
+    return _report(figures, args.json)
 
 
 def _assembly_soak(path, args) -> int:
@@ -113,7 +108,6 @@ def _assembly_soak(path, args) -> int:
     from skills.apps.bench import bench_assembly_soak
     from skills.assembly import load_assembly
     from skills.errors import SkillsError
-    from skills.versions import versions, versions_line
 
     if args.what != "soak":
         print("error: an assembly has only the soak benchmark", file=sys.stderr)
@@ -130,9 +124,16 @@ def _assembly_soak(path, args) -> int:
         print(f"\nerror: {exc}", file=sys.stderr)
         return 2
     print(file=sys.stderr)
+    return _report(figures, args.json)
+
+
+def _report(figures: dict, as_json: bool) -> int:
+    """Print the figures, a line per figure (and one JSON object last with ``--json``)."""
+    from skills.versions import versions, versions_line
+
     for key, value in figures.items():
         print(f"{key:32s} {value}")
     print(f"{'made with':32s} {versions_line()}")
-    if args.json:
+    if as_json:
         print(json.dumps({**figures, "versions": versions()}))
     return 0
