@@ -202,8 +202,10 @@ GRASP_FORCE_MAX = 70.0  # [N] continuous grasp force
 # (0.2 mm into each face of a 0.8 mm card at 70 N: the width read 0.37 mm). The grip's pairs
 # leak a thousandth at any depth and reach full impedance within 0.1 mm: the pads sink 0.01 mm.
 GRIP_SOLIMP = (0.999, 0.9999, 0.0001, 0.5, 2.0)
-# ... and are as stiff as the 1 ms step allows (two steps)
-GRIP_SOLREF = (0.002, 1.0)
+# ... with the slot's time constant: at the 2 ms the step would allow, a card wedged between
+# the pads and its socket's walls met single-millisecond spikes of 160-320 N and slid 2-4 mm
+# along the fingers (docs/results.md, the assembly study)
+GRIP_SOLREF = CONTACT.solref
 
 
 def grip_pairs(spec: mujoco.MjSpec, part_body) -> None:
