@@ -20,7 +20,7 @@ from skills.robot.interface import GRASP_EPSILON, GripperState, MotionStatus
 from skills.robot.mujoco import MujocoRobot, Truth
 from skills.sim import scene, uncertainty
 from skills.sim.assembly_scene import build_assembly_model, part_name, rest_pose
-from skills.transforms import inverse, pose_matrix
+from skills.transforms import inverse, make_transform
 
 MAX_WIDTH = 2 * scene.FINGER_STROKE  # [m]
 STILL_SPEED = 0.001  # [m/s] the width moving slower than this ...
@@ -251,16 +251,9 @@ class AssemblyRobot(MujocoRobot):
     def part_in_tcp(self, slot: str | None = None) -> np.ndarray:
         """Return the 4x4 pose of ``slot``'s part (its tool-point frame) in the true tool-point
         frame (identity: held exactly as taught). Truth, for scoring only."""
-        slot = slot or self.active
-        part = self.data.body(part_name(slot))
-        T_part = np.eye(4)
-        T_part[:3, :3] = part.xmat.reshape(3, 3)
-        T_part[:3, 3] = part.xpos
         tcp = self.data.site("tcp")
-        T_tcp = np.eye(4)
-        T_tcp[:3, :3] = tcp.xmat.reshape(3, 3)
-        T_tcp[:3, 3] = tcp.xpos
-        return inverse(T_tcp) @ T_part
+        T_tcp = make_transform(tcp.xmat.reshape(3, 3), tcp.xpos)
+        return inverse(T_tcp) @ self.part_pose(slot or self.active)
 
     def _grasp_offset(self) -> np.ndarray:
         return self.part_in_tcp()[:3, 3].copy()
@@ -276,10 +269,7 @@ class AssemblyRobot(MujocoRobot):
     def part_pose(self, slot: str) -> np.ndarray:
         """Return the true 4x4 pose of ``slot``'s part's tool-point frame, base frame."""
         part = self.data.body(part_name(slot))
-        T = np.eye(4)
-        T[:3, :3] = part.xmat.reshape(3, 3)
-        T[:3, 3] = part.xpos
-        return T
+        return make_transform(part.xmat.reshape(3, 3), part.xpos)
 
     def drop_part(self, slot: str) -> None:
         """Let ``slot``'s part slip out of the fingers: no friction left between the pads and
@@ -294,9 +284,7 @@ class AssemblyRobot(MujocoRobot):
         slots after it, as an integrator teaches them in the order they are filled)."""
         cell = self.assembly.cells[slot]
         site = self.data.site(f"{slot}_slot")
-        T_slot = np.eye(4)
-        T_slot[:3, :3] = site.xmat.reshape(3, 3)
-        T_slot[:3, 3] = site.xpos
+        T_slot = make_transform(site.xmat.reshape(3, 3), site.xpos)
         T = T_slot @ cell.ee_in_slot(-cell.slot.depth + 1e-5)
         adr = self._free_adr[slot]
         quat = np.zeros(4)
@@ -315,5 +303,3 @@ def assembly_robot(
     hidden = uncertainty.robot(assembly.robot_cell, robot_seed)
     return AssemblyRobot(assembly, rng, hidden=hidden, **kwargs)
 
-
-__all__ = ["AssemblyRobot", "assembly_robot", "pose_matrix"]
