@@ -269,10 +269,14 @@ def test_a_dropped_part_fails_the_next_node_and_backs_off(robot, slots):
     assert _tick(root, robot, slots) is Status.SUCCESS
     robot.drop_part("dimm_a")
     _until(robot, lambda: not robot.gripper().holding, cap=2.0)
+    before = robot.state().pose_ee_in_base[:3, 3].copy()
     release = _node(Release, "release", inserted=True)
     assert _tick(_sequence(release), robot, slots) is Status.FAILURE
     assert "gone from the hand" in release.feedback_message
-    assert "backing off" in release.feedback_message
+    assert "backed off 30 mm" in release.feedback_message
+    lifted = robot.state().pose_ee_in_base[2, 3] - before[2]
+    assert 0.025 < lifted < 0.035  # up along the tool axis (down, at a pick): 30 mm
+    assert robot.motion().status is not MotionStatus.RUNNING  # and holding there
 
 
 def test_slot_nodes_need_an_assembly(ram_robot, ram_cell):

@@ -41,7 +41,7 @@ def test_an_empty_pocket_is_skipped_and_the_rest_are_seated(tmp_path):
 def test_a_dropped_part_stops_the_assembly_and_says_where(tmp_path):
     result = run_assembly(load_assembly(ASSEMBLY), TREE, 1, tmp_path, drop="dimm_a")
     assert not result.success and result.seated == 0
-    assert "gone from the hand" in result.message and "backing off" in result.message
+    assert "gone from the hand" in result.message and "backed off" in result.message
     assert re_where(result.message)
 
 

@@ -52,6 +52,7 @@ class SkillNode(BehaviourWithPorts):
         self.robot = self.cell = self.rng = self.teach = self.policy = None
         self._deadline = np.inf
         self._port_error = ""
+        self._dropped = ""  # why the part is gone from the hand, while the hand backs off
 
     # In an assembly the cell, the teach data and the policy are those of the slot the tree
     # is filling (UseSlot chose it), so the nodes made for one part work slot by slot.
@@ -168,9 +169,16 @@ def _failing_on_bad_ports(method, name: str):
     @functools.wraps(method)
     def wrapper(self, *args, **kwargs):
         if name == "update" and self.slots is not None and self.robot is not None:
-            dropped = self.slots.dropped(self.robot)
-            if dropped:
-                return self.fail(dropped)
+            if self._dropped:  # the part is gone: back off, then fail saying where
+                done, _ = self.motion_done()
+                if not done:
+                    return running(self, "the part is gone from the hand: backing off")
+                message, self._dropped = self._dropped, ""
+                self.robot.hold()
+                return self.fail(message)
+            self._dropped = self.slots.dropped(self.robot)
+            if self._dropped:
+                return running(self, "the part is gone from the hand: backing off")
         if name == "update" and self._port_error:
             message, self._port_error = self._port_error, ""
             if self.robot is not None:

@@ -96,7 +96,7 @@ class Slots:
         return (
             f"the part of slot {self.active} is gone from the hand: the fingers closed to "
             f"{state.width * 1000:.2f} mm at ({where[0]:.3f}, {where[1]:.3f}, {where[2]:.3f}) m; "
-            f"backing off {DROP_BACK_OFF * 1000:.0f} mm"
+            f"backed off {DROP_BACK_OFF * 1000:.0f} mm"
         )
 
 
@@ -282,8 +282,9 @@ class Release(SlotNode):
 
     def initialise(self) -> None:
         """Open, unless the part is not seated (then the hand keeps it, holding)."""
-        self._error = self.slots.dropped(self.robot)  # gone before the release began
-        if self._error:
+        self._error = ""
+        if self.slots.record().held and not self.robot.gripper().holding:
+            self._leg = "gone"  # the part is gone: the update's check backs off and says where
             return
         if not self.param("inserted"):
             self._error = "the part is not seated: the hand keeps it (wire 'inserted')"
