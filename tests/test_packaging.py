@@ -83,6 +83,6 @@ def test_the_installed_command_names_what_it_ships_and_writes_nothing_into_itsel
 ):
     assert _skills(installed, tmp_path, "--help").stdout.count("\n") >= 5
     bad = _skills(installed, tmp_path, "run", "nope", "--cell", "ram")
-    assert bad.returncode == 2 and "shipped: baselines/teach_direct" in bad.stderr
+    assert bad.returncode == 2 and "shipped: assemble, baselines/teach_direct" in bad.stderr
     train = _skills(installed, tmp_path, "train", "--cell", "ram", "--episodes", "1")
     assert train.returncode == 2 and "not to be written to" in train.stderr
