@@ -395,6 +395,8 @@ def test_ctrl_c_at_a_prompt_exits_130_and_writes_nothing(tmp_path):
         stderr=subprocess.PIPE,
         stdout=subprocess.DEVNULL,
         text=True,
+        # as from a terminal, even if the suite runs where SIGINT is ignored (a background job)
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     try:
         err = ""

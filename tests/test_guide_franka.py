@@ -12,6 +12,7 @@ import io
 import os
 import signal
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -114,21 +115,30 @@ def test_nobody_answering_the_record_prompt_times_out_and_the_arm_holds(franky, 
 def test_ctrl_c_at_the_record_prompt_leaves_the_arm_holding(franky, ram_cell):
     from skills.robot.franka import FrankaRobot
 
+    # Ctrl-C raises here even if the suite was started where SIGINT is ignored (a background job)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     read, write = os.pipe()
     stream = open(read)  # noqa: SIM115
     prompts = Prompts(stream, io.StringIO(), timeout=30.0)
+
+    def interrupt_at_the_prompt() -> None:  # once the question waits, whatever the start took
+        start = time.monotonic()
+        while prompts._reader is None and time.monotonic() - start < 20:
+            time.sleep(0.01)
+        time.sleep(0.2)
+        os.kill(os.getpid(), signal.SIGINT)
+
     try:
         with FrankaRobot(ram_cell, franky.host) as robot:
             robot.advance(0.2)
-            timer = threading.Timer(1.0, os.kill, (os.getpid(), signal.SIGINT))
+            timer = threading.Thread(target=interrupt_at_the_prompt, daemon=True)
             timer.start()
-            try:
-                with pytest.raises(KeyboardInterrupt):
-                    _guided(robot, ram_cell, prompts)
-            finally:
-                timer.cancel()
+            with pytest.raises(KeyboardInterrupt):
+                _guided(robot, ram_cell, prompts)
             _holding(robot, ram_cell)
     finally:
+        signal.signal(signal.SIGINT, previous)
         os.close(write)
-        prompts._reader.join(5.0)
+        if prompts._reader is not None:
+            prompts._reader.join(5.0)
         stream.close()
