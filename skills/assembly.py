@@ -177,10 +177,11 @@ def is_assembly(path: str | Path) -> bool:
     a part cell; reads only the top-level keys."""
     import yaml
 
+    from skills.config import read_input
+
     try:
-        with open(path, encoding="utf-8") as f:
-            doc = yaml.safe_load(f)
-    except (OSError, yaml.YAMLError, UnicodeDecodeError):
+        doc = yaml.safe_load(read_input(Path(path)))
+    except (ConfigError, yaml.YAMLError, UnicodeDecodeError):
         return False
     return isinstance(doc, dict) and "slots" in doc and "tray" in doc
 

@@ -280,7 +280,9 @@ def test_a_dropped_part_fails_the_next_node_and_backs_off(robot, slots):
 
 
 def test_slot_nodes_need_an_assembly(ram_robot, ram_cell):
-    with pytest.raises(Exception, match="needs an assembly"):
+    from skills.errors import SkillsError
+
+    with pytest.raises(SkillsError, match="needs an assembly"):
         _node(Pick, "pick").setup(robot=ram_robot, cell=ram_cell)
 
 

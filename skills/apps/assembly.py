@@ -27,6 +27,7 @@ from skills.files import new_folder, write_json_atomic
 from skills.nodes.poses import TaughtPoses, taught_pose
 from skills.nodes.slots import Slots
 from skills.rl.qtable import choose_policy
+from skills.robot.interface import MotionStatus
 from skills.robot.mujoco_assembly import AssemblyRobot, assembly_robot
 from skills.teach_data import load_teach, now
 from skills.transforms import pose_matrix
@@ -57,7 +58,7 @@ def pick_by_hand(robot: AssemblyRobot, assembly: Assembly, slot: str) -> None:
     grip = assembly.spec.gripper
     T_pick = assembly.pick_pose(slot)
     above = T_pick @ pose_matrix((0, 0, -approach(assembly, slot)))
-    moving = lambda: robot.motion().status.value != "running"  # noqa: E731
+    moving = lambda: robot.motion().status is not MotionStatus.RUNNING  # noqa: E731
     robot.release(grip.open_width, grip.speed)
     robot.move_to(above, 0.1)
     _run_robot(robot, 20, moving)
@@ -65,7 +66,7 @@ def pick_by_hand(robot: AssemblyRobot, assembly: Assembly, slot: str) -> None:
     _run_robot(robot, 20, moving)
     thickness = assembly.cells[slot].part.thickness
     robot.grasp(thickness, grip.speed, grip.force, thickness / 2)
-    _run_robot(robot, 5, lambda: robot.gripper().status.value != "running")
+    _run_robot(robot, 5, lambda: robot.gripper().status is not MotionStatus.RUNNING)
     if not robot.gripper().holding:
         raise SkillsError(f"teaching {slot}: the part was not picked: {robot.gripper().reason}")
     robot.move_to(above, 0.05)
@@ -367,7 +368,7 @@ class _Tracker:
         if slot not in robot.empty:
             if state.holding and slot not in self.grasped:
                 self.grasped[slot] = robot.part_in_tcp(slot)
-            releasing = record is not None and not record.held and state.status.value == "running"
+            releasing = record is not None and not record.held and state.status is MotionStatus.RUNNING
             if slot in self.grasped and releasing and slot not in self.slip:
                 # the release began: the slip is what it was, and the part is judged as the
                 # robot judged it, in the hand (an M.2 card let go at its socket's 20 deg

@@ -36,6 +36,18 @@ def load_cell_or_report(path: Path | str) -> Cell | None:
         return None
 
 
+def assembly_path(path: Path | str) -> Path | None:
+    """Return the file ``--cell`` names if it is an assembly (``cells/assembly.yaml``), else
+    None (a part cell, or no such file: :func:`load_cell_or_report` then says why)."""
+    from skills.assembly import is_assembly
+
+    try:
+        found = resources.find("cells", path)
+    except SkillsError:
+        return None
+    return found if is_assembly(found) else None
+
+
 def refuse_installed(path: Path, option: str) -> None:
     """Refuse to write ``path`` into the installed package's shipped cells.
 

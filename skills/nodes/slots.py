@@ -17,6 +17,8 @@ from py_trees.common import Status
 from py_trees.ports import PortInformation
 
 from skills.assembly import Assembly
+from skills.robot.interface import MotionStatus
+from skills.errors import SkillsError
 from skills.nodes.base import SkillNode, number, running
 from skills.transforms import pose_matrix
 
@@ -123,8 +125,6 @@ class SlotNode(SkillNode):
         """Take the robot and the assembly's slots (refused without an assembly)."""
         super().setup(**kwargs)
         if self.slots is None:
-            from skills.errors import SkillsError
-
             raise SkillsError(
                 f"{self._label()}: needs an assembly (tools/run.py ... --cell "
                 "cells/assembly.yaml), not a single-part cell"
@@ -220,9 +220,9 @@ class Pick(SlotNode):
             if error:
                 return self.fail(f"{self._leg} (pocket {pocket}): {error}")
             fingers = self.robot.gripper()
-            if self._leg == "above the pocket" and fingers.status.value == "failed":
+            if self._leg == "above the pocket" and fingers.status is MotionStatus.FAILED:
                 return self.fail(f"the fingers did not open: {fingers.reason}")
-            if not done or (self._leg == "above the pocket" and fingers.status.value == "running"):
+            if not done or (self._leg == "above the pocket" and fingers.status is MotionStatus.RUNNING):
                 return running(self, f"{self._leg} (pocket {pocket})")
             if self._leg == "above the pocket":
                 self.robot.move_to(self._pick, DESCENT_SPEED)
@@ -253,9 +253,9 @@ class Pick(SlotNode):
             )
             return Status.SUCCESS
         fingers = self.robot.gripper()
-        if fingers.status.value == "running":
+        if fingers.status is MotionStatus.RUNNING:
             return running(self, f"grasping in pocket {pocket}")
-        if fingers.status.value != "succeeded" or not fingers.holding:
+        if fingers.status is not MotionStatus.SUCCEEDED or not fingers.holding:
             self.robot.hold()
             self.slots.record().skipped = f"pocket {pocket} is empty"
             return self.fail(
@@ -303,9 +303,9 @@ class Release(SlotNode):
             return stopped
         if self._leg == "open":
             fingers = self.robot.gripper()
-            if fingers.status.value == "running":
+            if fingers.status is MotionStatus.RUNNING:
                 return running(self, "opening the fingers")
-            if fingers.status.value == "failed":
+            if fingers.status is MotionStatus.FAILED:
                 self.robot.hold()
                 return self.fail(f"the fingers did not open: {fingers.reason}")
             grip = self.slots.assembly.spec.gripper

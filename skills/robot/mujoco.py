@@ -287,17 +287,20 @@ class MujocoRobot(ImpedanceCommands):
 
     # --- the gripper: the part of a single-part cell is fixed in the hand ---------------------
 
-    def grasp(self, width, speed, force, epsilon=GRASP_EPSILON) -> None:
-        """Refused: the part of a single-part cell is fixed in the hand (an assembly's scene
-        has the fingers: :class:`skills.robot.mujoco_assembly.AssemblyRobot`)."""
-        raise RobotError(
+    def _no_fingers(self) -> RobotError:
+        return RobotError(
             f"{self.cell.name}: this simulated hand holds its part fixed, with no fingers to "
             "grasp; an assembly cell (cells/assembly.yaml) picks its parts"
         )
 
+    def grasp(self, width, speed, force, epsilon=GRASP_EPSILON) -> None:
+        """Refused: the part of a single-part cell is fixed in the hand (an assembly's scene
+        has the fingers: :class:`skills.robot.mujoco_assembly.AssemblyRobot`)."""
+        raise self._no_fingers()
+
     def release(self, width, speed) -> None:
         """Refused, as :meth:`grasp`."""
-        self.grasp(width, speed, 0.0)
+        raise self._no_fingers()
 
     def gripper(self) -> GripperState:
         """The fingers on the part they hold fixed."""

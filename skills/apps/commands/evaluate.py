@@ -91,16 +91,17 @@ def _assembly_study(args) -> int:
     from skills import resources
     from skills.apps import assembly_study as study
     from skills.apps.assembly import load_slots
-    from skills.apps.cli import note_first_compile
-    from skills.assembly import is_assembly, load_assembly
+    from skills.apps.cli import assembly_path, note_first_compile
+    from skills.assembly import load_assembly
     from skills.errors import BusyError, SkillsError
     from skills.files import writing
 
     try:
-        path = resources.find("cells", args.cell)
-        if not is_assembly(path):
+        path = assembly_path(args.cell)
+        if path is None:
             raise SkillsError(
-                f"{path}: --study assembly takes an assembly (cells/assembly.yaml), not a part cell"
+                f"{resources.find('cells', args.cell)}: --study assembly takes an assembly "
+                "(cells/assembly.yaml), not a part cell"
             )
         assembly = load_assembly(path)
         load_slots(assembly, policy=args.policy)

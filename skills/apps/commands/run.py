@@ -79,14 +79,10 @@ def main(argv=None, prog: str | None = None) -> int:
     # without loading MuJoCo and numba
     from skills.apps.cli import load_cell_or_report, note_first_compile
 
-    from skills import resources
-    from skills.assembly import is_assembly
+    from skills.apps.cli import assembly_path
 
-    try:
-        found = resources.find("cells", args.cell)
-    except Exception:  # reported by load_cell_or_report below, in one line
-        found = None
-    if found is not None and is_assembly(found):
+    found = assembly_path(args.cell)
+    if found is not None:
         return _assembly(found, args)
     cell = load_cell_or_report(args.cell)
     if cell is None:

@@ -67,14 +67,10 @@ def main(argv=None, prog: str | None = None) -> int:
     from skills.errors import BusyError, RobotError, SkillsError
     from skills.teach_data import teach_folder
 
-    from skills import resources
-    from skills.assembly import is_assembly
+    from skills.apps.cli import assembly_path
 
-    try:
-        found = resources.find("cells", args.cell)
-    except SkillsError:
-        found = None  # load_cell_or_report says why, in one line
-    if found is not None and is_assembly(found):
+    found = assembly_path(args.cell)
+    if found is not None:
         return _assembly(found, args)
     cell = load_cell_or_report(args.cell)
     if cell is None:
