@@ -66,7 +66,9 @@ def test_compliant_on_and_off_through_the_control_process(franky, ram_cell):
         robot.press(10.0, 0.003, 1.0)
         assert robot.motion().status is MotionStatus.FAILED  # no command while guided
         robot.set_guiding(False)
-        assert np.allclose(s.T_sp, s.terms.T)  # holds where it was guided to: no jump
+        # holds where it was guided to: no jump (the two are read from a loop that runs on, so
+        # they may differ by the micrometre the arm settles between the reads)
+        assert np.allclose(s.T_sp, s.terms.T, atol=1e-5)
         _holding(robot, ram_cell)
         assert not robot.fault
 
