@@ -67,9 +67,8 @@ controller:
   max_jerk: [6.0, 20.0]
   torque_rate_limit: 1000.0
 
-contact:
-  force_threshold: 4.0
-  moment_threshold: 0.4
+# contact: the encoding's thresholds are derived from press.force and part.width
+# (docs/cells.md, "Contact thresholds"); give force_threshold or moment_threshold to override.
 
 press:
   force: 25.0

@@ -474,7 +474,7 @@ KEY_ERRORS = [
         id="missing-top-level-key",
     ),
     pytest.param(
-        lambda: drop_key("contact"), ["is missing the required key 'contact'"], id="missing-section"
+        lambda: drop_key("press"), ["is missing the required key 'press'"], id="missing-section"
     ),
     pytest.param(
         lambda: drop_key("board.slot_pose"),
@@ -529,9 +529,9 @@ RELATION_ERRORS = [
     ),
     pytest.param(
         "slot.key_height",
-        lambda c: c.slot.depth,
-        ["slot.key_height must be < slot.depth ({c.slot.depth}), got {v}"],
-        id="key-height-ge-depth",
+        lambda c: c.slot.depth + 0.0005,
+        ["slot.key_height must be <= slot.depth ({c.slot.depth}), got {v}"],
+        id="key-height-over-depth",
     ),
     pytest.param(
         "slot.success_depth",
