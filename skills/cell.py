@@ -731,8 +731,9 @@ def _part(part: Part, src: Source) -> Part:
         if tcp_to_edge <= 0:
             raise src.error(
                 "part.grip.below_top",
-                f"must be less than the part's height ({total} m with part.body), got "
-                f"{grip.below_top}",
+                f"must be less than the part's height ({total} m"
+                + (", with part.body" if part.body is not None else "")
+                + f"), got {grip.below_top}",
             )
     elif part.tcp_to_edge is None:
         raise src.error(

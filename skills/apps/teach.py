@@ -63,7 +63,9 @@ def teach_on_franka(
 def check_teach_cell(cell: Cell, on_robot: bool) -> None:
     """Check, before a robot is opened, that ``cell`` gives what this teach uses: the poses
     the teach tree goes to and records (the cell's, as there is no teach data yet) and, in
-    simulation (``on_robot`` False), the simulated board.
+    simulation (``on_robot`` False), the simulated board; and, where the cell's scene can be
+    built, that the hand clears the board on the way to the seat
+    (:func:`skills.sim.clearance.check_clearance`).
 
     Raises:
         ConfigError: naming the missing key and how to teach it.
@@ -72,6 +74,10 @@ def check_teach_cell(cell: Cell, on_robot: bool) -> None:
         require_simulation(cell)
     for name in POSE_NAMES:
         taught_pose(name, cell, None)
+    if cell.board.pose is not None and cell.board.texture is not None:
+        from skills.sim.clearance import check_clearance  # the cell's scene, built once
+
+        check_clearance(cell)
 
 
 def _capture_views(robot, cell: Cell) -> tuple[dict, float]:

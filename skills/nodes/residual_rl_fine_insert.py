@@ -3,8 +3,9 @@
 Each step: the detailed image gives s_v (the insertion edge's pose error to its seated pose,
 through the taught detailed view); the contact state s_t gives u_RL from the Q-table; the EE
 moves by u_t = (1 - alpha) u_H + alpha u_RL, u_H = -k_p s_v; if the state is then unclear (no moment
-over its threshold, taken about the part's edge), or the part is at the seated depth unpushed,
-the investigative press makes it readable. The part is seated when a press
+over its threshold about the part's edge, or one with nothing pushing back along the axis:
+:func:`skills.rl.encoding.belief`), the investigative press makes it readable. So a part at the
+seated depth is always pushed before it is called seated, whatever moment it reads. The part is seated when a press
 stopped on force, or a step ended pushed back along the insertion axis, with the tool point at
 the seated pose.
 
@@ -303,7 +304,7 @@ class ResidualRLFineInsert(SkillNode):
         self._state = self._encode(self.robot.state().wrench_ee)
         self._blocked = self._state[2] < 0  # the board pushes back along the insertion axis
         clear = belief(self._state)
-        if clear and (self._blocked or not self._at_seat()):
+        if clear:
             return self._check()
         if self.param("unclear") == "random":  # no press: a random state for an unclear one
             if not clear:
@@ -313,13 +314,6 @@ class ResidualRLFineInsert(SkillNode):
         self.robot.press(p.force, p.max_travel, p.duration)
         self._phase = Phase.PRESS
         return running(self, f"step {self._steps}: investigative press")
-
-    def _at_seat(self) -> bool:
-        """Whether the tool point is where a seated part puts it. There the press is the
-        verdict's evidence, so it runs whatever moment the step ended with: a seated part
-        tilted by a tenth of a degree rests on its floor at one end, a moment of the press
-        force times that end's lever."""
-        return seated_pose(self.cell, self._T_seated, self.robot.state().pose_ee_in_base)
 
     def _after_press(self) -> Status:
         self._presses += 1
