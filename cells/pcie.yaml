@@ -34,13 +34,13 @@ slot:
 board:
   size: [0.305, 0.244, 0.0016]         # m, ATX motherboard, 1.6 mm FR-4
   pose: {xyz: [0.50, 0.0, 0.05], rpy_deg: [0, 0, 0]}
-  slot_pose: {xyz: [-0.03, -0.05, 0.0110], rpy_deg: [0, 0, 0]}
+  slot_pose: {xyz: [-0.03, -0.03, 0.0110], rpy_deg: [0, 0, 90]}
   texture: assets/motherboard.png
   randomisation: {xy: 0.05, yaw_deg: 15}
 
 taught:
-  global_view: {xyz: [0.173, 0.0, 0.42], rpy_deg: [180, 0, 0]}  # camera axis on the board centre
-  detailed_view: {xyz: [-0.03, -0.05, 0.11865], rpy_deg: [180, 0, 0]}
+  global_view: {xyz: [0.0, 0.173, 0.42], rpy_deg: [180, 0, 90]}  # camera axis on the board centre
+  detailed_view: {xyz: [-0.03, -0.03, 0.11865], rpy_deg: [180, 0, 90]}
   approach_height: 0.005  # m
 
 camera:
