@@ -129,8 +129,8 @@ def test_cell_file_loads(path: Path) -> None:
     assert cell.slot.clearance > 0
     assert cell.controller.translational_stiffness <= 3000  # N/m, FR3 Cartesian impedance
     assert cell.controller.rotational_stiffness <= 300  # Nm/rad
-    assert cell.slot.key_width < cell.part.notch_width
-    assert cell.part.tcp_to_edge < cell.part.height
+    assert cell.slot.key_width < min(n.width for n in cell.part.notches)
+    assert cell.part.tcp_to_edge < cell.part.total_height
     assert cell.texture_path.is_file()
 
 
