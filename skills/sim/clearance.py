@@ -87,8 +87,19 @@ def _refusal(cell, model, g, b, T, d, margin, stop) -> ConfigError:
         f"leads the {_name(model, g)} {near} on the way down to the seat, "
         f"{where * 1000:.0f} mm before the part reaches the success depth, the tool point at "
         f"{[round(float(v), 4) for v in T[:3, 3]]} m (base frame, board at its nominal pose). "
-        "Move the slot nearer the board's edge, or turn the hand about the slot's axis "
-        "(docs/skill.md, \"Teaching a new part\")",
+        + _advice(model, g),
+    )
+
+
+def _advice(model: mujoco.MjModel, g: int) -> str:
+    if model.body(model.geom_bodyid[g]).name == "part":
+        return (
+            "The part itself meets it: check board.slot_pose (the opening stands on the board, "
+            "its z out of the slot) and part.body against the slot's housing"
+        )
+    return (
+        "Move the slot nearer the board's edge, or turn the hand about the slot's axis so that "
+        "it leans away from the board (docs/skill.md, \"Teaching a new part\")"
     )
 
 
