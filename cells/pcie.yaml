@@ -15,7 +15,8 @@ part:
     width: 0.312          # m, full length
     height: 0.10315       # m, standard height 111.15 mm, less the 8 mm tab
     offset: 0.060         # m, its centre from the tab's: the tab lies towards the bracket
-  center_of_mass: {along: 0.060, above_edge: 0.060}  # m, the cooler's middle, over the body's
+    thickness: 0.00157    # m, the PCB's (the cooler's shape is not modelled, its mass is)
+  center_of_mass: {along: 0.060, across: 0.0, above_edge: 0.060}  # m, the cooler's middle, over the body's
   grip: {along: 0.0, below_top: 0.0085}  # m, the fingers over the tab, on the card's top edge
   chamfer: 0.0004         # m, the edge fingers' bevel
 

@@ -13,6 +13,7 @@ part:
   notch_width: 0.0020     # m
   notch_depth: 0.0040     # m
   tcp_to_edge: 0.0215     # m, the hand holds the top 9.75 mm of the module
+  chamfer: 0.0            # m, the edge's bevel is in slot.lead_in (docs/cells.md)
 
 slot:
   clearance: 0.00030      # m, slot opening 1.57 mm for a 1.27 mm module
@@ -24,6 +25,7 @@ slot:
   key_height: 0.0030      # m
   success_depth: 0.0050   # m, edge 5 mm below the opening: the contacts are mated
   lead_in: 0.0003         # m, 45 deg mouth chamfer (bevelled card edge + socket entry) [C]
+  end_lead_in: 0.0        # m, square ends: the paper's module "stuck by the short side of the slot"
 
 board:
   size: [0.305, 0.244, 0.0016]         # m, ATX motherboard, 1.6 mm FR-4

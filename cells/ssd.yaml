@@ -13,6 +13,7 @@ part:
   notch_width: 0.0012     # m
   notch_depth: 0.0035     # m
   tcp_to_edge: 0.068      # m, the hand holds the last 12 mm of the module
+  chamfer: 0.0            # m, the edge's bevel is in slot.lead_in (docs/cells.md)
 
 slot:
   clearance: 0.00030      # m, socket opening 1.1 mm for a 0.8 mm module
@@ -24,6 +25,7 @@ slot:
   key_height: 0.0025      # m
   success_depth: 0.0033   # m, contact tongue mated
   lead_in: 0.0003         # m, 45 deg mouth chamfer (bevelled card edge + socket entry) [C]
+  end_lead_in: 0.0        # m, square ends: the paper's module "stuck by the short side of the slot"
 
 board:
   size: [0.305, 0.244, 0.0016]         # m, ATX motherboard, 1.6 mm FR-4

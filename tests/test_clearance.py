@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from skills.apps.teach import check_teach_cell
+from skills.apps.teach import teach_in_simulation
 from skills.cell import load_cell
 from skills.errors import ConfigError
 from skills.sim.clearance import check_clearance, hand_margin
@@ -52,7 +52,8 @@ def test_a_socket_away_from_the_edge_is_refused_naming_body_pose_and_distance(tm
 def test_teach_refuses_the_cell_before_any_robot(tmp_path):
     path, _ = inboard_ssd(tmp_path)
     with pytest.raises(ConfigError, match="board_plate"):
-        check_teach_cell(load_cell(path), on_robot=False)
+        teach_in_simulation(load_cell(path), 0, tmp_path / "teach", force=False)
+    assert not (tmp_path / "teach").exists()  # nothing written
 
 
 def test_the_hand_keeps_the_fine_inserts_start_error_away(tmp_path):

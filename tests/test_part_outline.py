@@ -126,12 +126,12 @@ def test_a_grip_below_the_part_is_refused(tmp_path):
 
 
 def test_a_chamfer_thicker_than_half_the_card_is_refused(tmp_path):
-    text, line = add_line("part.mass", "chamfer: 0.001")
+    text, line = set_value("part.chamfer", "0.001")
     expect_error(write_cell(tmp_path, text), line, "part.chamfer must be <= half of part.thickness")
 
 
 def test_an_end_lead_in_as_thick_as_the_wall_is_refused(tmp_path):
-    text, line = add_line("slot.lead_in", "end_lead_in: 0.002")
+    text, line = set_value("slot.end_lead_in", "0.002")
     expect_error(write_cell(tmp_path, text), line, "slot.end_lead_in must be < slot.wall_thickness")
 
 
