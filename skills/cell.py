@@ -60,7 +60,9 @@ class PartBody:
     its edge fingers). ``part.width`` and ``part.height`` are then the tab's."""
 
     width: float = spec("length along the edge", "m", gt=0, le=0.5)
-    height: float = spec("extent along the insertion axis, from the tab's top up", "m", gt=0, le=0.3)
+    height: float = spec(
+        "extent along the insertion axis, from the tab's top up", "m", gt=0, le=0.3
+    )
     offset: float = spec(
         "its centre from the edge's centre, along the edge (EE x)", "m", default=0.0
     )

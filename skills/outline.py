@@ -51,13 +51,24 @@ def pieces(part: Part, notch_offsets: tuple[float, ...] | None = None) -> list[P
     if part.body is not None:
         b = part.body
         t = (b.thickness or part.thickness) / 2
-        out.append(Piece("body", (b.offset, 0.0, top - b.height / 2), (b.width / 2, t, b.height / 2), False))
+        out.append(
+            Piece(
+                "body", (b.offset, 0.0, top - b.height / 2), (b.width / 2, t, b.height / 2), False
+            )
+        )
     deepest = max(depth for _, _, depth in notches)
     out.append(
-        Piece("upper", (0.0, 0.0, (top - deepest) / 2), (part.width / 2, half_t, (part.height - deepest) / 2), False)
+        Piece(
+            "upper",
+            (0.0, 0.0, (top - deepest) / 2),
+            (part.width / 2, half_t, (part.height - deepest) / 2),
+            False,
+        )
     )
     # the columns below the deepest notch's top: split at every notch side
-    cuts = sorted({-part.width / 2, part.width / 2} | {o + s * w / 2 for o, w, _ in notches for s in (-1, 1)})
+    cuts = sorted(
+        {-part.width / 2, part.width / 2} | {o + s * w / 2 for o, w, _ in notches for s in (-1, 1)}
+    )
     k = 0
     for x0, x1 in zip(cuts[:-1], cuts[1:], strict=True):
         middle = (x0 + x1) / 2

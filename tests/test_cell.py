@@ -8,8 +8,6 @@ offending value and what is allowed. No MuJoCo.
 
 from __future__ import annotations
 
-from skills.assembly import part_cells
-
 import dataclasses
 import re
 import shutil
@@ -18,6 +16,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from skills.assembly import part_cells
 from skills.cell import Cell, ModelError, Pose, Slot, load_cell
 from skills.config import describe_schema
 from skills.errors import ConfigError

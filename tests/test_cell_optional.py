@@ -8,8 +8,6 @@ these tests builds a MuJoCo model (the conftest guard would fail them if one did
 
 from __future__ import annotations
 
-from skills.assembly import part_cells
-
 import dataclasses
 import functools
 from pathlib import Path
@@ -19,6 +17,7 @@ import numpy as np
 import pytest
 import yaml
 
+from skills.assembly import part_cells
 from skills.cell import (
     CameraError,
     Cell,

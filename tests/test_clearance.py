@@ -68,5 +68,8 @@ def test_the_hand_keeps_the_fine_inserts_start_error_away(tmp_path):
     ).replace(
         "detailed_view: {xyz: [-0.1936, 0.02, 0.029]", "detailed_view: {xyz: [-0.1036, 0.02, 0.029]"
     )
-    with pytest.raises(ConfigError, match=r"hand \(hand_body\) within 2\.\d mm of the board's board_plate \(it needs 3\.0 mm"):
+    with pytest.raises(
+        ConfigError,
+        match=r"hand \(hand_body\) within 2\.\d mm of the board's board_plate \(it needs 3\.0 mm",
+    ):
         check_clearance(load_cell(write_cell(tmp_path, text, "ssd.yaml")))

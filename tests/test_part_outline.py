@@ -34,7 +34,9 @@ def test_the_thresholds_follow_the_press_and_the_edge():
     assert ssd.contact.moment_threshold == pytest.approx(25.0 * 0.022 / 8, abs=1e-4)
     force, moment = contact_thresholds(ram.part, ram.press)
     assert force == pytest.approx(FORCE_SHARE * ram.press.force)
-    assert moment == pytest.approx(ram.press.force * MOMENT_LEVER_SHARE * ram.part.width / 2, abs=1e-4)
+    assert moment == pytest.approx(
+        ram.press.force * MOMENT_LEVER_SHARE * ram.part.width / 2, abs=1e-4
+    )
 
 
 def test_a_threshold_in_the_cell_overrides_only_itself(tmp_path):
@@ -77,21 +79,30 @@ def line_of_key(text: str, key: str) -> int:
 def test_a_missing_notch_key_names_the_new_form(tmp_path):
     text, line = drop_key("part.notch_depth")
     expect_error(
-        write_cell(tmp_path, text), line, "part is missing the required key 'notch_depth'",
+        write_cell(tmp_path, text),
+        line,
+        "part is missing the required key 'notch_depth'",
         "part.notches: [{offset, width, depth}]",
     )
 
 
 def test_three_notches_are_refused(tmp_path):
-    three = "notches: [" + ", ".join(
-        f"{{offset: {x}, width: 0.002, depth: 0.004}}" for x in (-0.03, 0.0043, 0.03)
-    ) + "]"
+    three = (
+        "notches: ["
+        + ", ".join(f"{{offset: {x}, width: 0.002, depth: 0.004}}" for x in (-0.03, 0.0043, 0.03))
+        + "]"
+    )
     text, line = add_line("part.mass", three, without_short_notch())
-    expect_error(write_cell(tmp_path, text), line, "part.notches has 3 notches; a part has one or 2")
+    expect_error(
+        write_cell(tmp_path, text), line, "part.notches has 3 notches; a part has one or 2"
+    )
 
 
 def test_overlapping_notches_are_refused(tmp_path):
-    two = "notches: [{offset: 0.0043, width: 0.002, depth: 0.004}, {offset: 0.005, width: 0.002, depth: 0.004}]"
+    two = (
+        "notches: [{offset: 0.0043, width: 0.002, depth: 0.004}, "
+        "{offset: 0.005, width: 0.002, depth: 0.004}]"
+    )
     text, line = add_line("part.mass", two, without_short_notch())
     expect_error(write_cell(tmp_path, text), line, "part.notches has notches that overlap")
 
@@ -116,7 +127,9 @@ def test_tcp_to_edge_and_grip_together_are_refused(tmp_path):
 def test_a_grip_off_the_part_is_refused(tmp_path):
     text, _ = drop_key("part.tcp_to_edge")
     text, line = add_line("part.mass", "grip: {along: 0.07, below_top: 0.00975}", text)
-    expect_error(write_cell(tmp_path, text), line, "part.grip.along puts the tool point off the part")
+    expect_error(
+        write_cell(tmp_path, text), line, "part.grip.along puts the tool point off the part"
+    )
 
 
 def test_a_grip_below_the_part_is_refused(tmp_path):
@@ -195,8 +208,9 @@ def test_the_franka_load_is_the_outline_turned_into_the_flange():
     # the flange's z is the EE's, 0.1034 m behind the tool point; x and y turned by 45 deg
     assert com[2] == pytest.approx(ee[2] + 0.1034)
     assert np.hypot(com[0], com[1]) == pytest.approx(np.hypot(ee[0], ee[1]))
-    I = np.array(inertia).reshape(3, 3)
-    assert np.linalg.eigvalsh(I) == pytest.approx(np.linalg.eigvalsh(outline.inertia_ee(cell.part)))
+    load = np.array(inertia).reshape(3, 3)
+    expected = np.linalg.eigvalsh(outline.inertia_ee(cell.part))
+    assert np.linalg.eigvalsh(load) == pytest.approx(expected)
 
 
 @pytest.mark.sim

@@ -40,9 +40,7 @@ pocket's floor centre (z up out of it, x along it). Where each number comes from
 
 def render() -> str:
     """Return the reference page."""
-    from skills.assembly import AssemblyFile
-
-    from skills.assembly import Pocket, SlotEntry
+    from skills.assembly import AssemblyFile, Pocket, SlotEntry
     from skills.cell import Notch
 
     cell_rows = _with_items(describe_schema(Cell), {"part.notches": Notch})
@@ -81,7 +79,8 @@ def main() -> int:
     from skills.cell import load_cell
 
     for name in ("ssd", "pcie"):  # the sign conventions, on a negative and a two-piece part
-        picture = plot_outline(load_cell(docs.parent / "cells" / f"{name}.yaml"), docs / f"outline-{name}.png")
+        cell = load_cell(docs.parent / "cells" / f"{name}.yaml")
+        picture = plot_outline(cell, docs / f"outline-{name}.png")
         print(f"wrote {picture}")
     print(f"wrote {out}")
     return 0

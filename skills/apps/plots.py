@@ -204,7 +204,7 @@ def plot_outline(cell: Cell, out: Path) -> Path:
     ax.plot(c.along * mm, c.above_edge * mm, "x", color="C4", ms=9, mew=2)
     ax.text(c.along * mm, c.above_edge * mm, "  centre of mass", color="C4", fontsize=8,
             va="top")
-    xs = [x for p in outline.pieces(part) for x in (p.centre[0] - p.half[0], p.centre[0] + p.half[0])]
+    xs = [p.centre[0] + s * p.half[0] for p in outline.pieces(part) for s in (-1, 1)]
     left, right = min(xs) * mm, max(xs) * mm
     pad = max(0.25 * (right - left), 45.0)  # [mm] room for the labels
     ax.set_xlim(left - pad, right + pad)

@@ -5,9 +5,9 @@ through the taught detailed view); the contact state s_t gives u_RL from the Q-t
 moves by u_t = (1 - alpha) u_H + alpha u_RL, u_H = -k_p s_v; if the state is then unclear (no moment
 over its threshold about the part's edge, or one with nothing pushing back along the axis:
 :func:`skills.rl.encoding.belief`), the investigative press makes it readable. So a part at the
-seated depth is always pushed before it is called seated, whatever moment it reads. The part is seated when a press
-stopped on force, or a step ended pushed back along the insertion axis, with the tool point at
-the seated pose.
+seated depth is always pushed before it is called seated, whatever moment it reads. The part is
+seated when a press stopped on force, or a step ended pushed back along the insertion axis, with
+the tool point at the seated pose.
 
 The node's phases (:class:`Phase`); CHECK takes no tick of its own::
 

@@ -41,7 +41,6 @@ from skills.errors import RobotError
 from skills.robot import franka_loop as fl
 from skills.robot.commands import ImpedanceCommands
 from skills.robot.franka_hand import FrankaHand
-from skills.transforms import pose_matrix
 from skills.robot.interface import (
     GRASP_EPSILON,
     GripperState,
@@ -49,6 +48,7 @@ from skills.robot.interface import (
     MotionStatus,
     RobotState,
 )
+from skills.transforms import pose_matrix
 from skills.vision.frames import Camera, RGBDFrame
 
 LATE_AFTER = 0.002  # [s] a tick later than this after the last one is late

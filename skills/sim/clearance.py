@@ -81,7 +81,10 @@ def _refusal(cell, model, g, b, T, d, margin, stop) -> ConfigError:
     else:
         near = f"within {d * 1000:.1f} mm of the board's {model.geom(b).name}"
         if margin > 0:
-            near += f" (it needs {margin * 1000:.1f} mm: the fine insert starts up to rl.initial_error off)"
+            near += (
+                f" (it needs {margin * 1000:.1f} mm: the fine insert starts up to "
+                "rl.initial_error off)"
+            )
     return cell.error(
         "taught.detailed_view" if cell.taught.detailed_view is not None else "board.slot_pose",
         f"leads the {_name(model, g)} {near} on the way down to the seat, "
@@ -99,7 +102,7 @@ def _advice(model: mujoco.MjModel, g: int) -> str:
         )
     return (
         "Move the slot nearer the board's edge, or turn the hand about the slot's axis so that "
-        "it leans away from the board (docs/skill.md, \"Teaching a new part\")"
+        'it leans away from the board (docs/skill.md, "Teaching a new part")'
     )
 
 

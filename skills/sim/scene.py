@@ -155,7 +155,8 @@ def _add_arm(spec: mujoco.MjSpec, fingers: bool = False):
             seg.fromto = np.concatenate([np.zeros(3), end])
             seg.rgba, seg.contype, seg.conaffinity = [0.85, 0.85, 0.87, 1], 0, 0
     hand = parent.add_body(name="hand", pos=fr3.HAND_POS, quat=fr3.HAND_QUAT)
-    hand.mass = fr3.HAND_MASS - (2 * FINGER_MASS if fingers else 0.0)  # fingers: bodies of their own
+    # with fingers, the fingers are bodies of their own
+    hand.mass = fr3.HAND_MASS - (2 * FINGER_MASS if fingers else 0.0)
     hand.ipos = fr3.HAND_COM
     hand.inertia = fr3.HAND_DIAG_INERTIA
     hand.explicitinertial = True
@@ -375,9 +376,9 @@ def _add_part(
         grip_pairs(spec, body)
 
 
-def _full_inertia(I: np.ndarray) -> list[float]:
+def _full_inertia(inertia: np.ndarray) -> list[float]:
     """MuJoCo's fullinertia order: ixx, iyy, izz, ixy, ixz, iyz."""
-    return [I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]]
+    return [inertia[i, j] for i, j in ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))]
 
 
 def slot_geoms(
@@ -426,7 +427,8 @@ def slot_geoms(
             face = np.array([sign * (length / 2 + e / 2), e / 2])  # (x, z) of the face's centre
             normal = np.array([-sign, 1.0]) / np.sqrt(2)  # into the mouth
             x, z = face - normal * t / 2
-            boxes.append((name, (t / 2, across, e / np.sqrt(2)), (x, 0, z), (0.0, sign * np.pi / 4)))
+            half = (t / 2, across, e / np.sqrt(2))
+            boxes.append((name, half, (x, 0, z), (0.0, sign * np.pi / 4)))
     if c > 0 and kw / 2 < kh:
         # A square bar turned 45 deg on a shortened key: its upper half is the key's chamfered
         # top, two 45 deg faces meeting in a ridge line at the key's full height.
