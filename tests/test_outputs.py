@@ -8,6 +8,7 @@ import multiprocessing
 import signal
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -113,18 +114,26 @@ def test_time_is_not_what_separates_two_runs(tmp_path):
 
 @pytest.mark.sim
 def test_two_trainings_into_one_policy_one_trains_the_other_is_refused(tmp_path):
+    """The second training starts once the first holds the policy's lock (its lock file names
+    it), and is refused while the first trains on: no race between their start-ups."""
     out = tmp_path / "ram.json"
+    lock = tmp_path / ".ram.json.lock"
     command = [sys.executable, "tools/train.py", "--cell", "cells/ram.yaml", "--out", str(out),
-               "--episodes", "2", "--max-steps", "2", "--workers", "1"]  # fmt: skip
-    runs = [
-        subprocess.Popen(
+               "--episodes", "40", "--max-steps", "2", "--workers", "1"]  # fmt: skip
+
+    def start():
+        return subprocess.Popen(
             command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
         )
-        for _ in "ab"
-    ]
-    ends = [(p.wait(timeout=300), p.communicate()[1]) for p in runs]
-    codes = sorted(code for code, _ in ends)
-    assert codes == [0, 2], ends
-    refused = next(err for code, err in ends if code == 2)
-    assert "the policy is being written by process" in refused
-    assert json.loads(out.read_text())["meta"]["episodes"] == 2
+
+    first = start()
+    deadline = time.monotonic() + 120
+    while f"process {first.pid} " not in (lock.read_text() if lock.exists() else ""):
+        assert first.poll() is None and time.monotonic() < deadline, "the first never locked"
+        time.sleep(0.05)
+    second = start()
+    ends = [(p.wait(timeout=300), p.communicate()[1]) for p in (first, second)]
+    assert [code for code, _ in ends] == [0, 2], ends
+    refused = ends[1][1]
+    assert f"the policy is being written by process {first.pid}" in refused
+    assert json.loads(out.read_text())["meta"]["episodes"] == 40
