@@ -288,7 +288,8 @@ def load_assembly(path: str | Path) -> Assembly:
             )
         if entry.pocket in used:
             raise src.error(
-                f"{key}.pocket", f"'{entry.pocket}' is already the pocket of slot {used[entry.pocket]}"
+                f"{key}.pocket",
+                f"'{entry.pocket}' is already the pocket of slot {used[entry.pocket]}",
             )
         used[entry.pocket] = entry.name
         pocket = pockets[entry.pocket]

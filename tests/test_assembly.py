@@ -291,7 +291,10 @@ def test_slot_nodes_need_an_assembly(ram_robot, ram_cell):
     [
         (None, "no teach data for the tray"),
         ('{"format": "skills.tray", "assembly": "other", "picks": {}}', "not the tray teach data"),
-        ('{"format": "skills.tray", "assembly": "assembly", "picks": {"dimm_a": [1]}}', "unreadable"),
+        (
+            '{"format": "skills.tray", "assembly": "assembly", "picks": {"dimm_a": [1]}}',
+            "unreadable",
+        ),
         ("not json", "unreadable"),
     ],
 )

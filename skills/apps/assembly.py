@@ -138,12 +138,16 @@ def load_picks(assembly: Assembly, root: Path | None = None) -> dict:
     try:
         meta = json.loads(path.read_text(encoding="utf-8"))
         if meta.get("format") != TRAY_FORMAT or meta.get("assembly") != assembly.name:
-            raise ConfigError(f"{path}: not the tray teach data of {assembly.name}; teach again with: {hint}")
+            raise ConfigError(
+                f"{path}: not the tray teach data of {assembly.name}; teach again with: {hint}"
+            )
         picks = {s: np.array(meta["picks"][s], float).reshape(4, 4) for s in assembly.slots}
     except ConfigError:
         raise
     except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
-        raise ConfigError(f"{path}: unreadable tray teach data ({exc}); teach again with: {hint}") from None
+        raise ConfigError(
+            f"{path}: unreadable tray teach data ({exc}); teach again with: {hint}"
+        ) from None
     return picks
 
 
@@ -206,7 +210,8 @@ class _SlotLogs:
     def write(self, record: dict) -> None:
         slot = self.slots.active or self.slots.assembly.slots[0]
         if slot not in self.logs:
-            self.logs[slot] = JsonLog(self.run_dir / f"log-{slot}.jsonl", {**self.header, "slot": slot})
+            header = {**self.header, "slot": slot}
+            self.logs[slot] = JsonLog(self.run_dir / f"log-{slot}.jsonl", header)
         self.logs[slot].write(record)
 
     def close(self) -> None:
@@ -368,7 +373,8 @@ class _Tracker:
         if slot not in robot.empty:
             if state.holding and slot not in self.grasped:
                 self.grasped[slot] = robot.part_in_tcp(slot)
-            releasing = record is not None and not record.held and state.status is MotionStatus.RUNNING
+            opening = state.status is MotionStatus.RUNNING
+            releasing = record is not None and not record.held and opening
             if slot in self.grasped and releasing and slot not in self.slip:
                 # the release began: the slip is what it was, and the part is judged as the
                 # robot judged it, in the hand (an M.2 card let go at its socket's 20 deg
@@ -376,7 +382,8 @@ class _Tracker:
                 self.slip[slot] = self._moved(slot)
                 t = robot.truth()
                 self.depth[slot] = (t.inserted_depth, t.seated(robot.cell))
-            if slot == self.drop and record is not None and record.held and self._dropped_at is None:
+            held = record is not None and record.held
+            if slot == self.drop and held and self._dropped_at is None:
                 self._dropped_at = robot.state().time + DROP_AFTER
             if self._dropped_at is not None and robot.state().time >= self._dropped_at:
                 robot.drop_part(slot)

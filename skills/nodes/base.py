@@ -170,10 +170,13 @@ def _failing_on_bad_ports(method, name: str):
     def wrapper(self, *args, **kwargs):
         if name == "update" and self.slots is not None and self.robot is not None:
             if self._dropped:  # the part is gone: back off, then fail saying where
-                done, _ = self.motion_done()
+                done, error = self.motion_done()
                 if not done:
                     return running(self, "the part is gone from the hand: backing off")
                 message, self._dropped = self._dropped, ""
+                if error:  # the back-off itself stopped (a limit): say so, not "backed off"
+                    message = message.replace("backed off", "could not back off", 1)
+                    message += f" ({error})"
                 self.robot.hold()
                 return self.fail(message)
             self._dropped = self.slots.dropped(self.robot)

@@ -17,9 +17,9 @@ from py_trees.common import Status
 from py_trees.ports import PortInformation
 
 from skills.assembly import Assembly
-from skills.robot.interface import MotionStatus
 from skills.errors import SkillsError
 from skills.nodes.base import SkillNode, number, running
+from skills.robot.interface import MotionStatus
 from skills.transforms import pose_matrix
 
 DESCENT_SPEED = 0.02  # [m/s] the last stretch into the pocket and out of it: the part may touch
@@ -83,16 +83,18 @@ class Slots:
     def record(self) -> SlotRecord:
         return self.records.setdefault(self.active, SlotRecord())
 
-    def dropped(self, robot) -> str:
-        """Return why the part is gone from the hand ('' if it is not, or none is held): the
-        hand then holds, backs off along the tool axis, and says where."""
+    def part_gone(self, robot) -> bool:
+        """Whether the active slot's part was picked and the fingers no longer hold it."""
         record = self.records.get(self.active)
-        if record is None or not record.held:
+        return record is not None and record.held and not robot.gripper().holding
+
+    def dropped(self, robot) -> str:
+        """Return why the part is gone from the hand ('' if it is not, or none is held), and
+        start backing the hand off along the tool axis; the message says where."""
+        if not self.part_gone(robot):
             return ""
         state = robot.gripper()
-        if state.holding:
-            return ""
-        record.held = False
+        self.records[self.active].held = False
         where = robot.state().pose_ee_in_base[:3, 3]
         robot.move_relative(np.array([0, 0, -DROP_BACK_OFF, 0, 0, 0]), LIFT_SPEED)
         return (
@@ -154,7 +156,9 @@ class UseSlot(SlotNode):
         slot = self.param("slot")
         names = self.slots.assembly.slots
         if slot not in names:
-            return self.fail(f"no slot '{slot}' in {self.slots.assembly.name}; slots: {', '.join(names)}")
+            return self.fail(
+                f"no slot '{slot}' in {self.slots.assembly.name}; slots: {', '.join(names)}"
+            )
         self.slots.use(slot, self.now())
         self.feedback_message = f"filling {slot}"
         return Status.SUCCESS
@@ -222,7 +226,8 @@ class Pick(SlotNode):
             fingers = self.robot.gripper()
             if self._leg == "above the pocket" and fingers.status is MotionStatus.FAILED:
                 return self.fail(f"the fingers did not open: {fingers.reason}")
-            if not done or (self._leg == "above the pocket" and fingers.status is MotionStatus.RUNNING):
+            opening = self._leg == "above the pocket" and fingers.status is MotionStatus.RUNNING
+            if not done or opening:
                 return running(self, f"{self._leg} (pocket {pocket})")
             if self._leg == "above the pocket":
                 self.robot.move_to(self._pick, DESCENT_SPEED)
@@ -283,9 +288,8 @@ class Release(SlotNode):
     def initialise(self) -> None:
         """Open, unless the part is not seated (then the hand keeps it, holding)."""
         self._error = ""
-        if self.slots.record().held and not self.robot.gripper().holding:
-            self._leg = "gone"  # the part is gone: the update's check backs off and says where
-            return
+        if self.slots.part_gone(self.robot):
+            return  # gone before the release began: the update's check backs off, says where
         if not self.param("inserted"):
             self._error = "the part is not seated: the hand keeps it (wire 'inserted')"
             self.robot.hold()
@@ -330,7 +334,10 @@ class PocketWasEmpty(SlotNode):
 
     INPUT_PORTS = {
         "skip": PortInformation(
-            bool, required=False, default_value=True, description="skip a slot whose pocket is empty"
+            bool,
+            required=False,
+            default_value=True,
+            description="skip a slot whose pocket is empty",
         ),
     }
     OUTPUT_PORTS = {}

@@ -22,9 +22,9 @@ from skills.control import servo
 from skills.control.chain import chain_from_pinocchio, new_terms
 from skills.control.model import ArmModel, Payload
 from skills.control.wrench import lowpass_gain, new_observer, reset_observer
+from skills.errors import RobotError
 from skills.robot import mujoco_loop as loop
 from skills.robot.commands import ImpedanceCommands
-from skills.errors import RobotError
 from skills.robot.interface import GRASP_EPSILON, GripperState, MotionStatus, RobotState
 from skills.sim import uncertainty
 from skills.sim.camera import SimCamera

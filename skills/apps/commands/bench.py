@@ -46,10 +46,7 @@ def main(argv=None, prog: str | None = None) -> int:
     # imported once the arguments are good: --help and a bad argument answer at once,
     # without loading MuJoCo and numba
     from skills.apps.bench import bench_franka, bench_robot, bench_vision, check_bench_cell
-    from skills.apps.cli import load_cell_or_report, note_first_compile
-    from skills.versions import versions, versions_line
-
-    from skills.apps.cli import assembly_path
+    from skills.apps.cli import assembly_path, load_cell_or_report, note_first_compile
 
     found = assembly_path(args.cell)
     if found is not None:

@@ -61,13 +61,16 @@ def main(argv=None, prog: str | None = None) -> int:
         parser.error("--yes, --timeout and --json are options of --guide")
     # imported once the arguments are good: --help and a bad argument answer at once,
     # without loading MuJoCo and numba
-    from skills.apps.cli import load_cell_or_report, note_first_compile, refuse_installed
+    from skills.apps.cli import (
+        assembly_path,
+        load_cell_or_report,
+        note_first_compile,
+        refuse_installed,
+    )
     from skills.apps.teach import check_teach_cell
     from skills.cell import require_simulation
     from skills.errors import BusyError, RobotError, SkillsError
     from skills.teach_data import teach_folder
-
-    from skills.apps.cli import assembly_path
 
     found = assembly_path(args.cell)
     if found is not None:
