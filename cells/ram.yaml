@@ -13,6 +13,7 @@ part:
   notch_width: 0.0020     # m
   notch_depth: 0.0040     # m
   tcp_to_edge: 0.0215     # m, the hand holds the top 9.75 mm of the module
+  chamfer: 0.0            # m, the edge's bevel is in slot.lead_in (docs/cells.md)
 
 slot:
   clearance: 0.00030      # m, slot opening 1.57 mm for a 1.27 mm module
@@ -24,6 +25,7 @@ slot:
   key_height: 0.0030      # m
   success_depth: 0.0050   # m, edge 5 mm below the opening: the contacts are mated
   lead_in: 0.0003         # m, 45 deg mouth chamfer (bevelled card edge + socket entry) [C]
+  end_lead_in: 0.0        # m, square ends: the paper's module "stuck by the short side of the slot"
 
 board:
   size: [0.305, 0.244, 0.0016]         # m, ATX motherboard, 1.6 mm FR-4
@@ -67,9 +69,8 @@ controller:
   max_jerk: [6.0, 20.0]
   torque_rate_limit: 1000.0
 
-contact:
-  force_threshold: 4.0
-  moment_threshold: 0.4
+# contact: the encoding's thresholds are derived from press.force and part.width
+# (docs/cells.md, "Contact thresholds"); give force_threshold or moment_threshold to override.
 
 press:
   force: 25.0
@@ -95,7 +96,7 @@ franka:                   # a real arm's own reflexes (libfranka setCollisionBeh
 
 rl:
   alpha: 0.5
-  alpha_far: 0.0          # dynamic schedule: vision alone while s_xy >= alpha_range, alpha at the slot
+  alpha_far: null         # alpha everywhere, as the table is trained (docs/skill.md)
   alpha_range: 0.002      # m
   step: 0.002
   k_p: [1.0, 1.0, 0.3, 0.0, 0.0, 0.0]

@@ -160,10 +160,11 @@ class Assembly:
 
     def pick_pose(self, slot: str) -> np.ndarray:
         """Return the nominal EE pose grasping ``slot``'s part in its pocket (base frame): the
-        tool point ``part.tcp_to_edge`` above the floor, the tool axis down into the pocket."""
-        cell = self.cells[slot]
+        tool point ``part.tcp_to_edge`` above the floor (and ``part.grip.along`` along the
+        pocket from its centre), the tool axis down into the pocket."""
+        part = self.cells[slot].part
         return self.pocket_in_base(slot) @ pose_matrix(
-            (0.0, 0.0, cell.part.tcp_to_edge), (180, 0, 0)
+            (part.grip.along, 0.0, part.tcp_to_edge), (180, 0, 0)
         )
 
     def error(self, key: str, message: str) -> ConfigError:

@@ -14,6 +14,7 @@ itself (:func:`require_simulation`). The taught views may come from teach data i
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import stat
 import struct
@@ -44,18 +45,117 @@ class Pose:
 
 
 @dataclass(frozen=True)
+class Notch:
+    """A notch in the part's insertion edge, where the slot's key goes (docs/skill.md draws
+    the offsets' signs)."""
+
+    offset: float = spec("notch centre from the edge's centre, along the edge (EE x)", "m")
+    width: float = spec("notch width, along the edge", "m", gt=0, le=0.05)
+    depth: float = spec("notch depth, from the insertion edge", "m", gt=0, le=0.05)
+
+
+@dataclass(frozen=True)
+class PartBody:
+    """The part above its tab, where it is wider, thicker or offset (a PCIe card's board above
+    its edge fingers). ``part.width`` and ``part.height`` are then the tab's."""
+
+    width: float = spec("length along the edge", "m", gt=0, le=0.5)
+    height: float = spec(
+        "extent along the insertion axis, from the tab's top up", "m", gt=0, le=0.3
+    )
+    offset: float = spec(
+        "its centre from the edge's centre, along the edge (EE x)", "m", default=0.0
+    )
+    thickness: float | None = spec(
+        "across the edge (default: part.thickness; components or a cooler make it more)",
+        "m",
+        default=None,
+        gt=0,
+        le=0.1,
+    )
+
+
+@dataclass(frozen=True)
+class Grip:
+    """Where the fingers hold the part: the tool point (between the fingertips' centres)."""
+
+    along: float = spec(
+        "the tool point from the edge's centre, along the edge (EE x)", "m", default=0.0
+    )
+    below_top: float = spec("the tool point below the part's top", "m", gt=0, le=0.3)
+
+
+@dataclass(frozen=True)
+class CentreOfMass:
+    """The part's centre of mass, in the edge's frame (what the payload model uses)."""
+
+    along: float = spec("from the edge's centre, along the edge (EE x)", "m", default=0.0)
+    across: float = spec("across the edge (EE y)", "m", default=0.0)
+    above_edge: float = spec("above the insertion edge, along the insertion axis", "m", gt=0)
+
+
+@dataclass(frozen=True)
 class Part:
-    """A card-edge part held rigidly by the hand, insertion edge first."""
+    """A card-edge part held rigidly by the hand, insertion edge first.
+
+    Its outline is a tab (``width`` x ``height``, with its notches) and, where the part is
+    larger above it, a ``body``. One notch may be given by the three ``notch_`` keys or as
+    ``notches``; the hold by ``tcp_to_edge`` or as ``grip``. After loading, ``notches``,
+    ``grip``, ``tcp_to_edge`` and ``center_of_mass`` are always set.
+    """
 
     name: str = spec("what the part is, for people")
     width: float = spec("length of the insertion edge (along the slot)", "m", gt=0, le=0.3)
     thickness: float = spec("board thickness of the part", "m", gt=0, le=0.01)
-    height: float = spec("extent along the insertion axis", "m", gt=0, le=0.2)
+    height: float = spec(
+        "extent along the insertion axis: the tab's, below part.body; the whole part's without "
+        "one",
+        "m",
+        gt=0,
+        le=0.2,
+    )
     mass: float = spec("mass", "kg", gt=0, le=3.0)
-    notch_offset: float = spec("key notch centre from the part centre, along the edge", "m")
-    notch_width: float = spec("key notch width", "m", gt=0)
-    notch_depth: float = spec("key notch depth from the insertion edge", "m", gt=0)
-    tcp_to_edge: float = spec("tool point to insertion edge, along EE z", "m", gt=0, le=0.2)
+    notch_offset: float | None = spec(
+        "one key notch: its centre from the part centre, along the edge (or give part.notches)",
+        "m",
+        default=None,
+    )
+    notch_width: float | None = spec("one key notch: its width", "m", default=None, gt=0)
+    notch_depth: float | None = spec(
+        "one key notch: its depth from the insertion edge", "m", default=None, gt=0
+    )
+    notches: tuple[Notch, ...] | None = spec(
+        "one or two notches (an M.2 B+M card has two); instead of the notch_ keys", default=None
+    )
+    tcp_to_edge: float | None = spec(
+        "tool point to insertion edge, along EE z (or give part.grip)",
+        "m",
+        default=None,
+        gt=0,
+        le=0.3,
+    )
+    grip: Grip | None = spec(
+        "where the fingers hold the part (default: over the edge's centre, tcp_to_edge from "
+        "the edge)",
+        default=None,
+    )
+    body: PartBody | None = spec("the part above its tab, where it differs", default=None)
+    center_of_mass: CentreOfMass | None = spec(
+        "the centre of mass (default: the outline's centre, at uniform density)", default=None
+    )
+    chamfer: float = spec(
+        "45 deg bevel on both faces of the insertion edge (at least the 0.2 mm round of a "
+        "routed edge; at most half the thickness)",
+        "m",
+        default=0.0,
+        ge=0,
+        le=0.005,
+    )
+
+    @property
+    def total_height(self) -> float:
+        """The whole outline's extent along the insertion axis [m]: the tab and the body."""
+        return self.height + (self.body.height if self.body is not None else 0.0)
 
 
 @dataclass(frozen=True)
@@ -68,13 +168,23 @@ class Slot:
     wall_thickness: float = spec("thickness of each long wall", "m", gt=0, le=0.02)
     key_offset: float = spec("key ridge centre from the slot centre, along the slot", "m")
     key_width: float = spec("width of the key ridge (fits the notch)", "m", gt=0)
-    key_height: float = spec("key ridge height above the floor", "m", gt=0)
+    key_height: float = spec(
+        "key ridge height above the floor, up to the slot's depth", "m", gt=0
+    )
     success_depth: float = spec(
         "inserted depth of the edge below the opening that is seated", "m", gt=0
     )
     lead_in: float = spec(
         "45 deg lead-in chamfer on the opening's side walls; the key ridge's top is chamfered "
         "to a ridge line (0: square edges)",
+        "m",
+        default=0.0,
+        ge=0,
+        le=0.002,
+    )
+    end_lead_in: float = spec(
+        "45 deg lead-in chamfer on the opening's end walls, where a part held off along the "
+        "slot lands (0: square ends)",
         "m",
         default=0.0,
         ge=0,
@@ -216,12 +326,43 @@ class Franka:
     )
 
 
+# The contact thresholds from the press and the part (docs/cells.md, "Contact thresholds"):
+# a lateral force over this share of the press force is a slope or a wall pushing back (the
+# paper's 4 N of its 25 N press) ...
+FORCE_SHARE = 0.16
+# ... and a moment about the edge's centre over the press force at this share of the edge's
+# half length is a contact that far out towards one end (the paper's 0.4 Nm is 25 N at 16 mm
+# on a 133 mm module: a quarter of its half length).
+MOMENT_LEVER_SHARE = 0.25
+
+
 @dataclass(frozen=True)
 class Contact:
-    """Thresholds of the contact-state encoding (-1/0/+1 per wrench component)."""
+    """Thresholds of the contact-state encoding (-1/0/+1 per wrench component). Each is
+    derived from the press force and the part's edge unless the cell gives it."""
 
-    force_threshold: float = spec("|F| above this is contact", "N", gt=0)
-    moment_threshold: float = spec("|M| above this is contact", "Nm", gt=0)
+    force_threshold: float | None = spec(
+        "|F| above this is contact (default: press.force x 0.16, the paper's 4 N at 25 N)",
+        "N",
+        default=None,
+        gt=0,
+    )
+    moment_threshold: float | None = spec(
+        "|M| about the insertion edge's centre above this is contact (default: press.force x "
+        "part.width / 8: the press acting a quarter of the edge's half length off its centre)",
+        "Nm",
+        default=None,
+        gt=0,
+    )
+
+
+def contact_thresholds(part: Part, press: Press) -> tuple[float, float]:
+    """Return the derived (force [N], moment [Nm]) thresholds of a part pressed at its press
+    force: a share of the press force, and the press's moment at a share of the edge's half
+    length (see FORCE_SHARE and MOMENT_LEVER_SHARE)."""
+    force = round(FORCE_SHARE * press.force, 4)
+    moment = round(press.force * MOMENT_LEVER_SHARE * part.width / 2, 4)
+    return force, moment
 
 
 @dataclass(frozen=True)
@@ -460,7 +601,10 @@ class Cell:
     taught: Taught = spec("taught poses (teach data gives them instead)", default=Taught())
     camera: Camera = spec("eye-in-hand RGB-D camera")
     controller: Controller = spec("impedance controller")
-    contact: Contact = spec("contact-state thresholds")
+    contact: Contact = spec(
+        "contact-state thresholds (derived from the press and the part unless given)",
+        default=Contact(),
+    )
     press: Press = spec("investigative press")
     safety: Safety = spec("limits that stop a motion")
     franka: Franka = spec("a real Franka's own reflexes")
@@ -493,8 +637,11 @@ class Cell:
             edge_height: the part's insertion edge above the opening along the slot axis [m];
                 negative is inserted (``-slot.depth`` is on the floor).
             dx, dy: offset of the edge centre along the slot's x and y [m].
+
+        The tool point is ``part.grip.along`` from the edge's centre along the edge (the EE's
+        x is the slot's, turned half a turn about it).
         """
-        T = pose_matrix((dx, dy, self.part.tcp_to_edge + edge_height))
+        T = pose_matrix((dx + self.part.grip.along, dy, self.part.tcp_to_edge + edge_height))
         return T @ pose_matrix((0, 0, 0), (180, 0, 0))
 
     def seated_in_board(self) -> np.ndarray:
@@ -536,9 +683,101 @@ def load_cell(path: str | Path) -> Cell:
         ConfigError: naming file, line, key path, value and what is allowed.
     """
     cell, src = parse(path, Cell)
-    cell = Cell(**{**cell.__dict__, "path": str(Path(path)), "source": src})
+    cell = dataclasses.replace(cell, part=_part(cell.part, src))
+    cell = dataclasses.replace(
+        cell, path=str(Path(path)), source=src, contact=_contact(cell)
+    )
     _check_relations(cell, src)
     return cell
+
+
+NOTCH_KEYS = ("notch_offset", "notch_width", "notch_depth")
+MAX_NOTCHES = 2
+
+
+def _part(part: Part, src: Source) -> Part:
+    """The part with its short forms resolved: ``notches``, ``grip``, ``tcp_to_edge`` and
+    ``center_of_mass`` set, whichever form the file used.
+
+    Raises:
+        ConfigError: both forms given, or neither, naming the key and the other form.
+    """
+    short = [k for k in NOTCH_KEYS if getattr(part, k) is not None]
+    if part.notches is not None:
+        if short:
+            raise src.error(
+                f"part.{short[0]}", "and part.notches both give the notch: give one of them"
+            )
+        notches = part.notches
+        if len(notches) > MAX_NOTCHES:
+            raise src.error(
+                "part.notches", f"has {len(notches)} notches; a part has one or {MAX_NOTCHES}"
+            )
+    elif len(short) < len(NOTCH_KEYS):
+        missing = next(k for k in NOTCH_KEYS if getattr(part, k) is None)
+        raise src.error(
+            "part",
+            f"is missing the required key '{missing}' (or give part.notches: [{{offset, width, "
+            "depth}]: one or two notches)",
+        )
+    else:
+        notches = (Notch(part.notch_offset, part.notch_width, part.notch_depth),)
+    total = part.total_height
+    if part.grip is not None:
+        if part.tcp_to_edge is not None:
+            raise src.error(
+                "part.tcp_to_edge", "and part.grip both say where the hand holds: give one of them"
+            )
+        grip = part.grip
+        tcp_to_edge = total - grip.below_top
+        if tcp_to_edge <= 0:
+            raise src.error(
+                "part.grip.below_top",
+                f"must be less than the part's height ({total} m"
+                + (", with part.body" if part.body is not None else "")
+                + f"), got {grip.below_top}",
+            )
+    elif part.tcp_to_edge is None:
+        raise src.error(
+            "part", "is missing the required key 'tcp_to_edge' (or give part.grip: {along, "
+            "below_top})"
+        )
+    else:
+        tcp_to_edge = part.tcp_to_edge
+        grip = Grip(along=0.0, below_top=total - tcp_to_edge)
+    com = part.center_of_mass or _outline_centre(part)
+    return dataclasses.replace(
+        part, notches=tuple(notches), grip=grip, tcp_to_edge=tcp_to_edge, center_of_mass=com
+    )
+
+
+def _outline_centre(part: Part) -> CentreOfMass:
+    """The centre of the part's outline (tab and body) at uniform density."""
+    pieces = [(part.width * part.height * part.thickness, 0.0, part.height / 2)]
+    if part.body is not None:
+        b = part.body
+        volume = b.width * b.height * (b.thickness or part.thickness)
+        pieces.append((volume, b.offset, part.height + b.height / 2))
+    total = sum(v for v, _, _ in pieces)
+    return CentreOfMass(
+        along=round(sum(v * x for v, x, _ in pieces) / total, 6),
+        above_edge=round(sum(v * z for v, _, z in pieces) / total, 6),
+    )
+
+
+def keying_notch(part: Part, slot: Slot) -> Notch:
+    """Return the notch the slot's key goes into: the one nearest the key."""
+    return min(part.notches, key=lambda n: abs(n.offset - slot.key_offset))
+
+
+def _contact(cell: Cell) -> Contact:
+    """The cell's contact thresholds: those it gives, the derived ones for the rest."""
+    force, moment = contact_thresholds(cell.part, cell.press)
+    given = cell.contact
+    return Contact(
+        force_threshold=force if given.force_threshold is None else given.force_threshold,
+        moment_threshold=moment if given.moment_threshold is None else given.moment_threshold,
+    )
 
 
 # What the simulator needs that a real cell's file does not give: (what it is, why a real
@@ -656,34 +895,42 @@ def _check_relations(cell: Cell, src) -> None:
     part, slot, cam = cell.part, cell.slot, cell.camera
     if cell.board.texture is not None:
         _check_asset(cell.directory, cell.board.texture, "board.texture", src)
-    if abs(part.notch_offset) + part.notch_width / 2 >= part.width / 2:
-        raise src.error(
-            "part.notch_offset", f"puts the notch off the part, got {part.notch_offset}"
-        )
-    if slot.key_width >= part.notch_width:
+    _check_outline(cell, src)
+    notch = keying_notch(part, slot)
+    where = "part.notch_width" if part.notch_width is not None else "the notch's width"
+    if slot.key_width >= notch.width:
         raise src.error(
             "slot.key_width",
-            f"must be < part.notch_width ({part.notch_width}) or the part can never seat, "
+            f"must be < {where} ({notch.width}) or the part can never seat, "
             f"got {slot.key_width}",
         )
-    if slot.key_height >= slot.depth:
+    if abs(slot.key_offset - notch.offset) + slot.key_width / 2 > notch.width / 2:
         raise src.error(
-            "slot.key_height", f"must be < slot.depth ({slot.depth}), got {slot.key_height}"
+            "slot.key_offset",
+            f"must put the key inside one of the part's notches (the nearest is at "
+            f"{notch.offset} m, {notch.width} m wide), or the part can never seat, got "
+            f"{slot.key_offset}",
+        )
+    if slot.key_height > slot.depth:
+        raise src.error(
+            "slot.key_height", f"must be <= slot.depth ({slot.depth}), got {slot.key_height}"
         )
     if slot.success_depth > slot.depth:
         raise src.error(
             "slot.success_depth", f"must be <= slot.depth ({slot.depth}), got {slot.success_depth}"
         )
-    if slot.key_height > part.notch_depth + (slot.depth - slot.success_depth):
+    if slot.key_height > notch.depth + (slot.depth - slot.success_depth):
         raise src.error(
             "slot.key_height",
             f"is taller than the notch allows at the success depth, got {slot.key_height}",
         )
-    if slot.lead_in >= slot.wall_thickness:
-        raise src.error(
-            "slot.lead_in",
-            f"must be < slot.wall_thickness ({slot.wall_thickness}), got {slot.lead_in}",
-        )
+    for key in ("lead_in", "end_lead_in"):
+        if getattr(slot, key) >= slot.wall_thickness:
+            raise src.error(
+                f"slot.{key}",
+                f"must be < slot.wall_thickness ({slot.wall_thickness}), got "
+                f"{getattr(slot, key)}",
+            )
     if cam.depth_max <= cam.depth_min:
         raise src.error(
             "camera.depth_max", f"must be > camera.depth_min ({cam.depth_min}), got {cam.depth_max}"
@@ -705,12 +952,6 @@ def _check_relations(cell: Cell, src) -> None:
             raise src.error(f"controller.{name}", f"must be > 0, got {list(values)}")
     if min(cell.board.size) <= 0:
         raise src.error("board.size", f"must be > 0 m each, got {list(cell.board.size)}")
-    if part.tcp_to_edge >= part.height:
-        raise src.error(
-            "part.tcp_to_edge",
-            f"must be < part.height ({part.height}) so the hand holds the part, "
-            f"got {part.tcp_to_edge}",
-        )
 
     margin = cell.safety.joint_margin
     for i, (q, link) in enumerate(zip(cell.home_q, fr3.LINKS, strict=True)):
@@ -728,6 +969,42 @@ def _check_relations(cell: Cell, src) -> None:
     problem = jam_problem(cell)
     if problem:
         raise src.error("faults.jammed_part", problem)
+
+
+def _check_outline(cell: Cell, src) -> None:
+    """The notches on the edge and apart, the chamfer within the thickness, the hand on the
+    part."""
+    part = cell.part
+    key = "part.notch_offset" if part.notch_offset is not None else "part.notches"
+    spans = sorted((n.offset - n.width / 2, n.offset + n.width / 2) for n in part.notches)
+    for n in part.notches:
+        if abs(n.offset) + n.width / 2 >= part.width / 2:
+            raise src.error(key, f"puts the notch off the part, got {n.offset}")
+    if len(spans) == 2 and spans[0][1] >= spans[1][0]:
+        raise src.error(key, f"has notches that overlap, got {[list(s) for s in spans]} m")
+    if part.chamfer > part.thickness / 2:
+        raise src.error(
+            "part.chamfer",
+            f"must be <= half of part.thickness ({part.thickness / 2} m), got {part.chamfer}",
+        )
+    total = part.total_height
+    if part.tcp_to_edge >= total:  # only tcp_to_edge can: part.grip.below_top is > 0
+        what = "part.height" if part.body is None else "part.height + part.body.height"
+        raise src.error(
+            "part.tcp_to_edge",
+            f"must be < {what} ({total}) so the hand holds the part, got {part.tcp_to_edge}",
+        )
+    along = part.grip.along
+    if part.tcp_to_edge <= part.height or part.body is None:
+        inside = abs(along) <= part.width / 2
+    else:
+        inside = abs(along - part.body.offset) <= part.body.width / 2
+    if not inside:
+        raise src.error(
+            "part.grip.along",
+            f"puts the tool point off the part at its height ({part.tcp_to_edge} m above the "
+            f"edge), got {along}",
+        )
 
 
 def _check_calibration(cell: Cell, src) -> None:
@@ -840,7 +1117,7 @@ def _check_detailed_view(cell: Cell, src) -> None:
     """The detailed view must hold the part over the slot, along the slot's axis."""
     # The edge's pose in the slot frame, for the taught detailed view.
     edge = inverse(cell.slot_in_board()) @ cell.taught.detailed_view.matrix()
-    edge[:3, 3] += edge[:3, 2] * cell.part.tcp_to_edge
+    edge[:3, 3] += edge[:3, :3] @ (-cell.part.grip.along, 0.0, cell.part.tcp_to_edge)
     lateral = float(np.hypot(edge[0, 3], edge[1, 3]))
     # The EE's z (the insertion direction) must point down the slot's -z.
     tilt = np.degrees(np.arccos(np.clip(-edge[2, 2], -1.0, 1.0)))

@@ -8,8 +8,6 @@ offending value and what is allowed. No MuJoCo.
 
 from __future__ import annotations
 
-from skills.assembly import part_cells
-
 import dataclasses
 import re
 import shutil
@@ -18,6 +16,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from skills.assembly import part_cells
 from skills.cell import Cell, ModelError, Pose, Slot, load_cell
 from skills.config import describe_schema
 from skills.errors import ConfigError
@@ -129,8 +128,8 @@ def test_cell_file_loads(path: Path) -> None:
     assert cell.slot.clearance > 0
     assert cell.controller.translational_stiffness <= 3000  # N/m, FR3 Cartesian impedance
     assert cell.controller.rotational_stiffness <= 300  # Nm/rad
-    assert cell.slot.key_width < cell.part.notch_width
-    assert cell.part.tcp_to_edge < cell.part.height
+    assert cell.slot.key_width < min(n.width for n in cell.part.notches)
+    assert cell.part.tcp_to_edge < cell.part.total_height
     assert cell.texture_path.is_file()
 
 
@@ -474,7 +473,7 @@ KEY_ERRORS = [
         id="missing-top-level-key",
     ),
     pytest.param(
-        lambda: drop_key("contact"), ["is missing the required key 'contact'"], id="missing-section"
+        lambda: drop_key("press"), ["is missing the required key 'press'"], id="missing-section"
     ),
     pytest.param(
         lambda: drop_key("board.slot_pose"),
@@ -529,9 +528,9 @@ RELATION_ERRORS = [
     ),
     pytest.param(
         "slot.key_height",
-        lambda c: c.slot.depth,
-        ["slot.key_height must be < slot.depth ({c.slot.depth}), got {v}"],
-        id="key-height-ge-depth",
+        lambda c: c.slot.depth + 0.0005,
+        ["slot.key_height must be <= slot.depth ({c.slot.depth}), got {v}"],
+        id="key-height-over-depth",
     ),
     pytest.param(
         "slot.success_depth",

@@ -8,8 +8,6 @@ these tests builds a MuJoCo model (the conftest guard would fail them if one did
 
 from __future__ import annotations
 
-from skills.assembly import part_cells
-
 import dataclasses
 import functools
 from pathlib import Path
@@ -19,6 +17,7 @@ import numpy as np
 import pytest
 import yaml
 
+from skills.assembly import part_cells
 from skills.cell import (
     CameraError,
     Cell,
@@ -183,7 +182,26 @@ def test_the_shipped_cells_use_no_default_but_faults(path: Path) -> None:
 
     given = leaves(yaml.compose(path.read_text(encoding="utf-8"), Loader=yaml.SafeLoader))
     schema = {p for p, kind, _u, _d in describe_schema(Cell) if kind != "mapping"}
-    assert {p for p in schema - given if not p.startswith("faults.")} == set()
+    missing = {p for p in schema - given if not p.startswith(NOT_DEFAULTS)}
+    assert missing == set()
+    # of the keys with two forms, each cell gives one form whole
+    notch = {"part.notch_offset", "part.notch_width", "part.notch_depth"}
+    assert notch <= given or "part.notches" in given
+    assert "part.tcp_to_edge" in given or "part.grip.below_top" in given
+
+
+# What a shipped cell may leave out that is not a default: one of two forms of a key (the
+# notch, the hold), what is derived from the part (the contact thresholds, the centre of
+# mass of an outline), and a body the part does not have.
+NOT_DEFAULTS = (
+    "faults.",
+    "contact.",
+    "part.notch",  # part.notch_* or part.notches
+    "part.tcp_to_edge",
+    "part.grip.",
+    "part.center_of_mass.",
+    "part.body.",
+)
 
 
 def test_a_partly_given_uncertainty_keeps_the_defaults_of_the_rest(tmp_path: Path) -> None:

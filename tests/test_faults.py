@@ -11,7 +11,7 @@ import pytest
 
 from skills.errors import SkillsError
 from skills.sim.faults import with_faults
-from skills.sim.scene import build_model, slot_geoms, wrong_notch_offset
+from skills.sim.scene import build_model, slot_geoms, wrong_notch_offsets
 
 TREE = Path(__file__).resolve().parents[1] / "trees" / "insert.yaml"
 
@@ -155,13 +155,13 @@ def test_the_wrong_part_and_a_jam_exist_only_in_a_faulty_model(ram_cell):
     debris = [g for g in slot_geoms(cell, faults=True) if g[0] == "slot_debris"]
     assert len(debris) == 1 and debris[0][2][2] + debris[0][1][2] == pytest.approx(-0.002)
     # the wrong part's notch clears the key nowhere: the key stops its edge
-    wrong = wrong_notch_offset(cell)
+    (wrong,) = wrong_notch_offsets(cell)
     play = (cell.part.notch_width + cell.slot.key_width) / 2
     assert abs(wrong - cell.slot.key_offset) > play
     right, faulty = build_model(cell), build_model(cell, faults=True)
 
     def notch_start(model):  # the x where the part's right-hand edge piece begins
-        g = model.geom("part_right")
+        g = model.geom("part_column1")
         return g.pos[0] - g.size[0]
 
     assert notch_start(right) == pytest.approx(cell.part.notch_offset + cell.part.notch_width / 2)

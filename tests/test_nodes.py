@@ -25,7 +25,7 @@ from skills.nodes import (
     TeachCapture,
 )
 from skills.nodes.poses import taught_pose
-from skills.rl.qtable import hand_made_table, new_table
+from skills.rl.qtable import as_policy, hand_made_table, new_table
 from skills.robot.interface import MotionStatus
 from skills.robot.mujoco import MujocoRobot, taught_robot
 from skills.teach_data import load_teach
@@ -488,3 +488,47 @@ def test_a_part_stopped_short_of_the_success_depth_is_not_seated(ram_cell):
     assert seated_depth(ram_cell, slot.success_depth + 1.1 * DEPTH_ERROR)
     assert seated_depth(ram_cell, slot.depth)
     assert not seated_depth(ram_cell, slot.depth + 1.1 * FLOOR_MARGIN)
+
+
+class _StillRobot:
+    """A robot that stays where it is with one wrench estimate, and records presses."""
+
+    def __init__(self, pose, wrench):
+        self.pose, self.wrench, self.presses = pose, np.asarray(wrench, float), []
+
+    def state(self):
+        return dataclasses.make_dataclass("S", ["pose_ee_in_base", "wrench_ee", "time"])(
+            self.pose, self.wrench, 0.0
+        )
+
+    def press(self, force, travel, duration):
+        self.presses.append(force)
+
+    def hold(self):
+        pass
+
+
+@pytest.mark.parametrize(
+    ("wrench", "presses", "seated"),
+    [
+        ([0, 0, 0, 0, 1.0, 0], 1, False),  # a moment, nothing pushing back: press first
+        ([0, 0, -9.0, 0, 1.0, 0], 0, True),  # a moment under a push: read, and seated
+        ([0, 0, -9.0, 0, 0, 0], 1, False),  # a push with no moment: unclear, press
+    ],
+)
+def test_the_fine_insert_pushes_before_it_calls_a_part_seated(ram_cell, wrench, presses, seated):
+    seat = ram_cell.board.pose.matrix() @ ram_cell.seated_in_board()
+    robot = _StillRobot(seat, wrench)
+    node = make(ResidualRLFineInsert)
+    node.setup(
+        robot=robot, cell=ram_cell, rng=np.random.default_rng(0), teach=1,
+        policy=hand_made_table(ram_cell),
+    )
+    # the node as initialise() leaves it after one step, at the seat (no camera needed)
+    node._T_seated, node._bias, node._checks = seat, np.zeros(6), []
+    node._pending = ((0, 0, 0, 0, 0, 0), 4)  # the step's (state, action), waiting for its reward
+    node._steps, node._presses, node._vision_misses, node._return = 1, 0, 0, 0.0
+    node._camera_problem, node._learner = "", as_policy(node.policy)
+    status = node._after_move()
+    assert len(robot.presses) == presses
+    assert (status is Status.SUCCESS) == seated

@@ -10,7 +10,7 @@ import pytest
 from skills.apps import training
 from skills.errors import ConfigError
 from skills.rl.actions import N_ACTIONS, action_vector
-from skills.rl.encoding import N_STATES, belief, encode, index, state_of
+from skills.rl.encoding import N_STATES, at_edge, belief, encode, index, state_of
 from skills.rl.qtable import hand_made_table, load_policy, new_table, save_policy
 from skills.rl.residual import combine, reward, visual_action
 from skills.teach_data import load_teach
@@ -33,9 +33,29 @@ def test_every_state_has_its_own_row():
     assert rows == set(range(N_STATES))
 
 
-def test_belief_is_a_moment_over_its_threshold():
+def test_belief_is_a_moment_over_its_threshold_under_an_axial_push():
     assert not belief((0, 0, -1, 0, 0, 0))
     assert belief((0, 0, -1, 0, 1, 0))
+    assert belief((0, 0, 1, -1, 0, 0))
+    # a moment with nothing pushing back along the axis: a side wall, or the estimate's error
+    assert not belief((0, 0, 0, 0, 1, 0))
+    assert not belief((1, 0, 0, 1, 0, 1))
+
+
+def test_the_moment_about_the_edge_drops_the_lateral_forces_lever():
+    """A lateral force on the edge makes a moment at the tool point, none about the edge; a
+    push on one end of the edge makes the same moment about both."""
+    h = 0.068
+    edge = np.array([0.0, 0.0, h])
+    lateral = np.array([2.0, 0.0, 0.0, 0.0, 2.0 * h, 0.0])  # 2 N along x, applied at the edge
+    assert at_edge(lateral, edge)[3:] == pytest.approx([0.0, 0.0, 0.0])
+    x = 0.011  # 25 N up at the end of a 22 mm edge: My = -x Fz about either point
+    end = np.array([0.0, 0.0, -25.0, 0.0, 25.0 * x, 0.0])
+    assert at_edge(end, edge)[3:] == pytest.approx(end[3:])
+    # a grip off the edge's centre moves the point: Fz at it has no moment about it
+    off = np.array([-0.03, 0.0, h])
+    push = np.array([0.0, 0.0, -25.0, *np.cross(off, [0.0, 0.0, -25.0])])
+    assert at_edge(push, off)[3:] == pytest.approx([0.0, 0.0, 0.0])
 
 
 def test_actions_are_plus_minus_lambda_on_x_y_z():

@@ -456,7 +456,7 @@ def test_a_part_landing_on_the_chamfers_very_top_slides_in_on_its_rounded_corner
 def test_the_cards_edge_has_rounded_corners_and_keeps_its_outline(ram_cell, ram_model):
     """Four capsules of EDGE_RADIUS round the inserted edge's corners, either side of the
     notch; the edge still ends where the flat strip between them does, the card keeps its
-    thickness, and its mass is the cell's less the notch."""
+    thickness, and its mass is the cell's (the part as weighed, notch and all)."""
     import mujoco
 
     from skills.sim.scene import EDGE_RADIUS
@@ -472,6 +472,4 @@ def test_the_cards_edge_has_rounded_corners_and_keeps_its_outline(ram_cell, ram_
     assert capsule_bottom == pytest.approx(box_bottom, abs=1e-9)
     half_t = ram_cell.part.thickness / 2
     assert max(abs(m.geom_pos[i][1]) + m.geom_size[i][0] for i in capsules) == pytest.approx(half_t)
-    part = ram_cell.part
-    notch_share = part.notch_width * part.notch_depth / (part.width * part.height)
-    assert m.body_mass[m.body("part").id] == pytest.approx(part.mass * (1 - notch_share))
+    assert m.body_mass[m.body("part").id] == pytest.approx(ram_cell.part.mass)

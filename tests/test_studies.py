@@ -69,18 +69,23 @@ def test_the_summary_counts_the_trials_whose_true_force_passed_the_limit():
     assert studies.force_check(rows[1:], 60.0).endswith("(60 N): no trial")
 
 
-def test_the_no_vision_and_no_rl_rows_turn_the_cells_schedule_off(ram_cell):
+def test_the_no_vision_and_no_rl_rows_turn_a_cells_schedule_off(ram_cell):
+    import dataclasses
+
     from skills.apps.training import fine_insert_node
 
-    assert ram_cell.rl.alpha_far is not None  # the shipped cell schedules alpha
+    assert ram_cell.rl.alpha_far is None  # the shipped cells run alpha as trained
+    cell = dataclasses.replace(ram_cell, rl=dataclasses.replace(ram_cell.rl, alpha_far=0.0))
     for row, alpha in (("no_rl", 0.0), ("no_vision", 1.0)):
         node = fine_insert_node(10, **studies.ablation_literals(row))
-        node.setup(robot=1, cell=ram_cell, rng=1, teach=1, policy=1)
+        node.setup(robot=1, cell=cell, rng=1, teach=1, policy=1)
         far, near = np.array([0.004, 0, 0, 0, 0, 0]), np.zeros(6)
         assert node._alpha(far) == node._alpha(near) == alpha
     full = fine_insert_node(10, **studies.ablation_literals("full"))
+    full.setup(robot=1, cell=cell, rng=1, teach=1, policy=1)
+    assert full._alpha(np.array([0.004, 0, 0, 0, 0, 0])) == cell.rl.alpha_far
     full.setup(robot=1, cell=ram_cell, rng=1, teach=1, policy=1)
-    assert full._alpha(np.array([0.004, 0, 0, 0, 0, 0])) == ram_cell.rl.alpha_far
+    assert full._alpha(np.array([0.004, 0, 0, 0, 0, 0])) == ram_cell.rl.alpha
 
 
 ROOT = Path(__file__).resolve().parents[1]

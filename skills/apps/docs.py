@@ -40,24 +40,48 @@ pocket's floor centre (z up out of it, x along it). Where each number comes from
 
 def render() -> str:
     """Return the reference page."""
-    from skills.assembly import AssemblyFile
+    from skills.assembly import AssemblyFile, Pocket, SlotEntry
+    from skills.cell import Notch
 
-    rows = [r for r in describe_schema(Cell) if r[0] != "path"]
-    page = HEADER + "".join(f"| `{k}` | {t} | {u} | {d} |\n" for k, t, u, d in rows)
-    from skills.assembly import Pocket, SlotEntry
+    cell_rows = _with_items(describe_schema(Cell), {"part.notches": Notch})
+    assembly_rows = _with_items(
+        describe_schema(AssemblyFile), {"slots": SlotEntry, "tray.pockets": Pocket}
+    )
+    return HEADER + _table(r for r in cell_rows if r[0] != "path") + ASSEMBLY_HEADER + _table(
+        assembly_rows
+    )
 
-    rows = []
-    for row in describe_schema(AssemblyFile):  # a list's items: their keys under it
-        rows.append(row)
-        item = {"slots": SlotEntry, "tray.pockets": Pocket}.get(row[0])
+
+def _with_items(rows, items: dict) -> list:
+    """The rows, each list's item keys under it (``key[].name``)."""
+    out = []
+    for row in rows:
+        out.append(row)
+        item = items.get(row[0])
         if item is not None:
-            rows += describe_schema(item, f"{row[0]}[].")
-    return page + ASSEMBLY_HEADER + "".join(f"| `{k}` | {t} | {u} | {d} |\n" for k, t, u, d in rows)
+            out += describe_schema(item, f"{row[0]}[].")
+    return out
+
+
+def _table(rows) -> str:
+    """Markdown rows; a ``|`` inside a cell is escaped, or it would split the cell."""
+    return "".join(
+        "| " + " | ".join([f"`{k}`", *(c.replace("|", "\\|") for c in (t, u, d))]) + " |\n"
+        for k, t, u, d in rows
+    )
 
 
 def main() -> int:
-    out = Path(__file__).resolve().parents[2] / "docs" / "cell-reference.md"
+    docs = Path(__file__).resolve().parents[2] / "docs"
+    out = docs / "cell-reference.md"
     out.write_text(render(), encoding="utf-8")
+    from skills.apps.plots import plot_outline
+    from skills.cell import load_cell
+
+    for name in ("ssd", "pcie"):  # the sign conventions, on a negative and a two-piece part
+        cell = load_cell(docs.parent / "cells" / f"{name}.yaml")
+        picture = plot_outline(cell, docs / f"outline-{name}.png")
+        print(f"wrote {picture}")
     print(f"wrote {out}")
     return 0
 

@@ -32,6 +32,7 @@ from skills.nodes.poses import TaughtPoses, taught_pose
 from skills.robot.interface import MotionStatus
 from skills.teach_data import TeachData, now
 from skills.teach_views import board_corners, derive_views, inside_image, project
+from skills.transforms import inverse
 
 WATCH = 0.02  # [s] of robot time between two looks at the arm while a person answers
 SEAT_DEPTH_TOLERANCE = 1.0  # slot depths: a seat farther than this from the nominal one
@@ -292,6 +293,10 @@ def teach_by_guiding(
         travel = check_seat(robot, cell, T_seat, board_known)
         say(f"the part stops when pressed ({travel * 1000:.2f} mm): it is in its slot")
         views = derive_views(cell, T_seat)
+        if cell.board.pose is not None and cell.board.texture is not None:
+            from skills.sim.clearance import check_clearance  # the cell's scene, built once
+
+            check_clearance(cell, inverse(views.board) @ views.detailed)
         poses = TaughtPoses(views.global_, views.detailed, T_seat)
         say("backing off to the detailed view, then to the global view, to capture them")
         frames = capture(robot, cell, poses, ("detailed", "global"))

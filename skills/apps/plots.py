@@ -12,8 +12,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import py_trees  # noqa: E402
 
+from skills import outline  # noqa: E402
 from skills.cell import Cell  # noqa: E402
 from skills.files import save_figure_atomic  # noqa: E402
+from skills.rl.encoding import at_edge  # noqa: E402
 
 STATUS_COLOURS = {
     "SUCCESS": "#7fc97f",
@@ -40,13 +42,17 @@ def read_log(path: Path) -> list[dict]:
 
 
 def plot_wrench(log_path: Path, out: Path, cell: Cell) -> Path:
-    """Plot Fz and Mx/My over time, estimated (solid) and true (dashed), presses shaded."""
+    """Plot Fz and Mx/My over time, estimated (solid) and true (dashed), presses shaded; the
+    moments about the part's edge centre, as the contact state reads them, with the
+    thresholds."""
     records = [r for r in read_log(log_path) if "wrench" in r]  # ticks, not the end line
     fig, axes = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
     if records:
         t = np.array([r["t"] for r in records])
         est = np.array([r["wrench"] for r in records])
         true = np.array([r["truth"]["wrench"] if "truth" in r else [np.nan] * 6 for r in records])
+        edge = outline.edge_in_ee(cell.part)[:3, 3]
+        est, true = (np.array([at_edge(w, edge) for w in ws]) for ws in (est, true))
         pressing = np.array([r["motion"].startswith("press:running") for r in records])
         for ax in axes:
             _shade(ax, t, pressing)
@@ -62,7 +68,7 @@ def plot_wrench(log_path: Path, out: Path, cell: Cell) -> Path:
         axes[1].axhline(-thr, color="grey", lw=0.8, ls=":")
         axes[1].axhline(thr, color="grey", lw=0.8, ls=":", label=f"+-{thr:g} Nm")
     axes[0].set_ylabel("force, EE frame [N]")
-    axes[1].set_ylabel("moment, EE frame [Nm]")
+    axes[1].set_ylabel("moment about the edge, EE frame [Nm]")
     axes[1].set_xlabel("robot time [s] (shaded: investigative presses)")
     for ax in axes:
         ax.legend(loc="upper left", fontsize=7, ncol=3)
@@ -148,3 +154,67 @@ def _wrap(text: str, width: int = 34, lines: int = 3) -> str:
             line = f"{line} {w}".strip()
     out.append(line)
     return "\n".join(out[:lines]) + ("..." if len(out) > lines else "")
+
+
+def plot_outline(cell: Cell, out: Path) -> Path:
+    """Draw the part's outline over its slot, face on, with the sign conventions: distances
+    along the edge from the edge's centre, positive along the EE's x (the slot's x); the
+    notches, the key, the tool point and the centre of mass where the cell puts them."""
+    from matplotlib.patches import Rectangle
+
+    from skills.sim.scene import slot_geoms
+
+    part = cell.part
+    fig, ax = plt.subplots(figsize=(9, 4.8))
+    mm = 1000.0
+    for p in outline.pieces(part):
+        x, z = p.centre[0] - p.half[0], -(p.centre[2] + p.half[2])  # up: away from the slot
+        ax.add_patch(Rectangle((x * mm, z * mm), 2 * p.half[0] * mm, 2 * p.half[2] * mm,
+                               color="#2e8b57", alpha=0.85, lw=0))
+    for name, half, centre, _ in slot_geoms(cell):
+        if name.startswith(("slot_wall", "slot_lead")):
+            continue  # the long walls stand in front of and behind the card: not drawn
+        x, z = centre[0] - half[0], centre[2] - half[2]
+        ax.add_patch(Rectangle((x * mm, z * mm), 2 * half[0] * mm, 2 * half[2] * mm,
+                               color="#333a44", alpha=0.8, lw=0))
+    top = part.total_height * mm
+    ax.axhline(0, color="grey", lw=0.6, ls=":")
+    low = -cell.slot.depth * mm - cell.slot.wall_thickness * mm  # under the slot's floor
+    ax.annotate("", xy=(15, low - 12), xytext=(0, low - 12),
+                arrowprops={"arrowstyle": "->", "color": "C3"})
+    ax.text(16, low - 12, "+x (EE x = slot x)", color="C3", va="center", fontsize=8)
+    ax.plot([0], [0], "o", color="C3")
+    ax.text(0, 0.02 * top, " edge centre: 0", color="C3", fontsize=8)
+    for k, n in enumerate(part.notches):
+        y = (0.2 + 0.08 * k) * top
+        ax.annotate("", xy=(n.offset * mm, y), xytext=(0, y),
+                    arrowprops={"arrowstyle": "->", "color": "C0"})
+        ax.text(n.offset * mm, y, f" notch offset {n.offset * mm:+.2f} mm", color="C0",
+                fontsize=8, va="bottom", ha="left" if n.offset >= 0 else "right")
+    key = cell.slot.key_offset * mm
+    ax.annotate("", xy=(key, low - 5), xytext=(0, low - 5),
+                arrowprops={"arrowstyle": "->", "color": "C1"})
+    ax.text(key, low - 5, f" key offset {key:+.2f} mm ", color="C1", fontsize=8, va="center",
+            ha="left" if key >= 0 else "right")
+    tcp = (part.grip.along * mm, part.tcp_to_edge * mm)
+    ax.plot(*tcp, "+", color="k", ms=12, mew=2)
+    ax.text(tcp[0], tcp[1], f"  tool point: grip.along {tcp[0]:+.1f}, tcp_to_edge {tcp[1]:.1f} mm",
+            fontsize=8, va="center")
+    c = part.center_of_mass
+    ax.plot(c.along * mm, c.above_edge * mm, "x", color="C4", ms=9, mew=2)
+    ax.text(c.along * mm, c.above_edge * mm, "  centre of mass", color="C4", fontsize=8,
+            va="top")
+    xs = [p.centre[0] + s * p.half[0] for p in outline.pieces(part) for s in (-1, 1)]
+    left, right = min(xs) * mm, max(xs) * mm
+    pad = max(0.25 * (right - left), 45.0)  # [mm] room for the labels
+    ax.set_xlim(left - pad, right + pad)
+    ax.set_ylim(low - 18, top + 8)
+    ax.set_aspect("equal", adjustable="box")
+    ax.set_xlabel("along the edge [mm]")
+    ax.set_ylabel("up from the insertion edge [mm]")
+    ax.set_title(f"{cell.name}: the part's outline over its slot, seen from the EE's +y side")
+    ax.grid(alpha=0.2)
+    fig.tight_layout()
+    save_figure_atomic(fig, out)
+    plt.close(fig)
+    return Path(out)

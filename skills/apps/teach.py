@@ -33,6 +33,7 @@ def teach_in_simulation(cell: Cell, seed: int, folder: Path, force: bool) -> tup
         SkillsError: a view could not be captured (the reason says why).
     """
     check_teach_cell(cell, on_robot=False)
+    check_cell_clearance(cell)
     with taught_robot(cell, seed) as robot:
         frames, sim_s = _capture_views(robot, cell)
     return save_taught(cell, frames, "mujoco", seed, folder, force, f"{sim_s:.1f} s simulated")
@@ -54,6 +55,7 @@ def teach_on_franka(
     if camera == "none":
         raise SkillsError("teaching needs a camera: --camera realsense (or scene on franky-sim)")
     check_teach_cell(cell, on_robot=True)
+    check_cell_clearance(cell)
     with franka_with_camera(cell, host, camera) as robot:
         frames, robot_s = _capture_views(robot, cell)
     made_on = f"franka {host}, camera {camera}"
@@ -63,7 +65,8 @@ def teach_on_franka(
 def check_teach_cell(cell: Cell, on_robot: bool) -> None:
     """Check, before a robot is opened, that ``cell`` gives what this teach uses: the poses
     the teach tree goes to and records (the cell's, as there is no teach data yet) and, in
-    simulation (``on_robot`` False), the simulated board.
+    simulation (``on_robot`` False), the simulated board. The clearance check, which builds
+    the scene, runs in the teach itself (:func:`check_cell_clearance`).
 
     Raises:
         ConfigError: naming the missing key and how to teach it.
@@ -72,6 +75,19 @@ def check_teach_cell(cell: Cell, on_robot: bool) -> None:
         require_simulation(cell)
     for name in POSE_NAMES:
         taught_pose(name, cell, None)
+
+
+def check_cell_clearance(cell: Cell) -> None:
+    """Where the cell's scene can be built (it gives the simulated board), check that the hand
+    clears the board on the way to the seat (:func:`skills.sim.clearance.check_clearance`).
+
+    Raises:
+        ConfigError: naming the body, what it meets, the pose and the distance.
+    """
+    if cell.board.pose is not None and cell.board.texture is not None:
+        from skills.sim.clearance import check_clearance  # MuJoCo: built once, here
+
+        check_clearance(cell)
 
 
 def _capture_views(robot, cell: Cell) -> tuple[dict, float]:

@@ -3,9 +3,11 @@
 Each step: the detailed image gives s_v (the insertion edge's pose error to its seated pose,
 through the taught detailed view); the contact state s_t gives u_RL from the Q-table; the EE
 moves by u_t = (1 - alpha) u_H + alpha u_RL, u_H = -k_p s_v; if the state is then unclear (no moment
-over its threshold) the investigative press makes it readable. The part is seated when a press
-stopped on force, or a step ended pushed back along the insertion axis, with the tool point at
-the seated pose.
+over its threshold about the part's edge, or one with nothing pushing back along the axis:
+:func:`skills.rl.encoding.belief`), the investigative press makes it readable. So a part at the
+seated depth is always pushed before it is called seated, whatever moment it reads. The part is
+seated when a press stopped on force, or a step ended pushed back along the insertion axis, with
+the tool point at the seated pose.
 
 The node's phases (:class:`Phase`); CHECK takes no tick of its own::
 
@@ -23,11 +25,12 @@ import numpy as np
 from py_trees.common import Status
 from py_trees.ports import PortInformation
 
+from skills import outline
 from skills.errors import VisionError
 from skills.nodes.base import SkillNode, integer, number, running
 from skills.nodes.poses import correction_port, estimated_seat, inserted_depth, seated_pose
 from skills.rl.actions import NAMES, action_vector
-from skills.rl.encoding import belief, encode
+from skills.rl.encoding import at_edge, belief, encode
 from skills.rl.qtable import as_policy
 from skills.rl.residual import combine, reward, visual_action
 from skills.transforms import inverse, make_transform, rotvec, rotvec_matrix
@@ -124,8 +127,10 @@ class ResidualRLFineInsert(SkillNode):
         self.start_deadline(self.param("timeout"))
 
     def _encode(self, wrench: np.ndarray) -> tuple:
+        """The contact state of a tared wrench, its moment about the part's edge centre."""
         c = self.cell.contact
-        return encode(wrench - self._bias, c.force_threshold, c.moment_threshold)
+        edge = at_edge(wrench - self._bias, outline.edge_in_ee(self.cell.part)[:3, 3])
+        return encode(edge, c.force_threshold, c.moment_threshold)
 
     def _write(self, inserted: bool) -> None:
         self._set_output("inserted", inserted)
@@ -162,7 +167,7 @@ class ResidualRLFineInsert(SkillNode):
                 E = ee_error_from_camera(found.T_cstar_c, frame.T_cam_ee)
                 E_seated = inverse(self.teach.d_x_s) @ E
                 self._T_seated = frame.pose_ee_in_base @ inverse(E_seated)
-        X = make_transform(np.eye(3), (0.0, 0.0, self.cell.part.tcp_to_edge))
+        X = outline.edge_in_ee(self.cell.part)
         E_edge = inverse(X) @ E_seated @ X
         return np.concatenate([E_edge[:3, 3], rotvec(E_edge[:3, :3])])
 
@@ -298,10 +303,12 @@ class ResidualRLFineInsert(SkillNode):
     def _after_move(self) -> Status:
         self._state = self._encode(self.robot.state().wrench_ee)
         self._blocked = self._state[2] < 0  # the board pushes back along the insertion axis
-        if belief(self._state):
+        clear = belief(self._state)
+        if clear:
             return self._check()
-        if self.param("unclear") == "random":
-            self._state = tuple(int(s) for s in self.rng.integers(-1, 2, 6))
+        if self.param("unclear") == "random":  # no press: a random state for an unclear one
+            if not clear:
+                self._state = tuple(int(s) for s in self.rng.integers(-1, 2, 6))
             return self._check()
         p = self.cell.press
         self.robot.press(p.force, p.max_travel, p.duration)

@@ -34,6 +34,7 @@ import time
 
 import numpy as np
 
+from skills import outline
 from skills.cell import Cell
 from skills.control import fr3, servo
 from skills.errors import RobotError
@@ -47,6 +48,7 @@ from skills.robot.interface import (
     MotionStatus,
     RobotState,
 )
+from skills.transforms import pose_matrix
 from skills.vision.frames import Camera, RGBDFrame
 
 LATE_AFTER = 0.002  # [s] a tick later than this after the last one is late
@@ -59,17 +61,19 @@ GUARD_WAIT = 0.2  # [s] between looks at the control process while waiting for t
 def part_load(cell: Cell) -> tuple[float, tuple, tuple]:
     """The part as libfranka's load: mass, centre of mass in the flange frame, inertia.
 
-    The part hangs along the tool axis: its centre is half its height back from the insertion
-    edge, which is ``part.tcp_to_edge`` beyond the tool point (the hand's 0.1034 m).
+    The part's centre and inertia come from its outline (:mod:`skills.outline`), in the EE
+    frame; the EE frame is the flange's turned -45 deg about z (the hand's mounting) and moved
+    0.1034 m along it (the hand's tool point).
     """
     part = cell.part
-    z = fr3.TCP_OFFSET + part.tcp_to_edge - part.height / 2
-    m = part.mass
-    # a thin plate: width along the hand's y after its -45 deg, height along z
-    ixx = m * (part.width**2 + part.height**2) / 12
-    iyy = m * (part.thickness**2 + part.height**2) / 12
-    izz = m * (part.width**2 + part.thickness**2) / 12
-    return m, (0.0, 0.0, z), (ixx, 0.0, 0.0, 0.0, iyy, 0.0, 0.0, 0.0, izz)
+    R = pose_matrix((0, 0, 0), (0, 0, -45))[:3, :3]
+    com = R @ outline.centre_of_mass_ee(part) + (0.0, 0.0, fr3.TCP_OFFSET)
+    inertia = R @ outline.inertia_ee(part) @ R.T
+    return (
+        part.mass,
+        tuple(float(v) for v in com),
+        tuple(float(v) for v in inertia.T.ravel()),  # column-major, as libfranka takes it
+    )
 
 
 CONTROL_PERIOD = 0.001  # [s] libfranka's 1 kHz

@@ -29,8 +29,9 @@ def rest_pose(assembly: Assembly, slot: str, along: float = 0.0, across: float =
     """Return the 4x4 pose (base frame) of ``slot``'s part's tool-point frame as it stands in
     its pocket, its edge on the floor, ``along`` [m] along the pocket and ``across`` [m]
     across it off the pocket's centre."""
+    part = assembly.cells[slot].part
     return assembly.pocket_in_base(slot) @ pose_matrix(
-        (along, across, assembly.cells[slot].part.tcp_to_edge), (180, 0, 0)
+        (along + part.grip.along, across, part.tcp_to_edge), (180, 0, 0)
     )
 
 

@@ -19,6 +19,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from skills.cell import keying_notch
 from skills.errors import SkillsError
 from skills.robot.commands import GUIDE_LEVER, GUIDE_PUSH
 from skills.transforms import rotvec
@@ -76,7 +77,7 @@ def tolerances(cell) -> tuple[np.ndarray, np.ndarray]:
     """
     part, slot = cell.part, cell.slot
     across = slot.lead_in + slot.clearance / 2
-    along = min(part.notch_width - slot.key_width, slot.end_clearance) / 2
+    along = min(keying_notch(part, slot).width - slot.key_width, slot.end_clearance) / 2
     rocking = slot.clearance / 2 / slot.depth
     angles = (rocking, rocking, across / (part.width / 2))
     return MARGIN * np.array([along, across]), MARGIN * np.array(angles)

@@ -14,7 +14,8 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
-from skills.cell import Cell, require_simulation
+from skills import outline
+from skills.cell import Cell, keying_notch, require_simulation
 from skills.control import fr3
 from skills.transforms import pose_matrix
 from skills.vision import charuco
@@ -154,7 +155,8 @@ def _add_arm(spec: mujoco.MjSpec, fingers: bool = False):
             seg.fromto = np.concatenate([np.zeros(3), end])
             seg.rgba, seg.contype, seg.conaffinity = [0.85, 0.85, 0.87, 1], 0, 0
     hand = parent.add_body(name="hand", pos=fr3.HAND_POS, quat=fr3.HAND_QUAT)
-    hand.mass = fr3.HAND_MASS - (2 * FINGER_MASS if fingers else 0.0)  # fingers: bodies of their own
+    # with fingers, the fingers are bodies of their own
+    hand.mass = fr3.HAND_MASS - (2 * FINGER_MASS if fingers else 0.0)
     hand.ipos = fr3.HAND_COM
     hand.inertia = fr3.HAND_DIAG_INERTIA
     hand.explicitinertial = True
@@ -290,17 +292,21 @@ def _add_fingers(spec: mujoco.MjSpec, hand) -> None:
         exclude.bodyname1, exclude.bodyname2 = "hand", f"finger_{label}"
 
 
-def wrong_notch_offset(cell: Cell) -> float:
-    """Where the notch of a part keyed for another slot is (the ``wrong_part`` fault) [m]: the
-    mirror of the right one, or else 3 notch widths from it towards the part's middle (or
-    away from it, if that would leave the part), so that the slot's key meets the edge."""
+def wrong_notch_offsets(cell: Cell) -> tuple[float, ...]:
+    """Where the notches of a part keyed for another slot are (the ``wrong_part`` fault) [m]:
+    the one the key goes into moves to the mirror of its place, or else 3 notch widths from it
+    towards the part's middle (or away from it, if that would leave the part), so that the
+    slot's key meets the edge; the others stay."""
     part, slot = cell.part, cell.slot
-    play = (part.notch_width + slot.key_width) / 2  # the notch clears the key within this
-    if abs(-part.notch_offset - slot.key_offset) > play:
-        return -part.notch_offset
-    shift = 3 * part.notch_width * (1.0 if part.notch_offset <= 0 else -1.0)
-    inside = part.width / 2 - part.notch_width / 2
-    return part.notch_offset + (shift if abs(part.notch_offset + shift) < inside else -shift)
+    notch = keying_notch(part, slot)
+    play = (notch.width + slot.key_width) / 2  # the notch clears the key within this
+    if abs(-notch.offset - slot.key_offset) > play:
+        moved = -notch.offset
+    else:
+        shift = 3 * notch.width * (1.0 if notch.offset <= 0 else -1.0)
+        inside = part.width / 2 - notch.width / 2
+        moved = notch.offset + (shift if abs(notch.offset + shift) < inside else -shift)
+    return tuple(moved if n is notch else n.offset for n in part.notches)
 
 
 def _add_part(
@@ -309,10 +315,10 @@ def _add_part(
     """Add the part: fixed in the hand (``free`` None), or a free body of its own at the 4x4
     pose ``free`` [base frame] of its tool-point frame (where the tool point is when the part
     sits in the hand as taught), held only by what it touches. Its geoms, site and contact
-    sensor are named after ``name``."""
+    sensor are named after ``name``; its mass, centre and inertia are the cell's
+    (:mod:`skills.outline`)."""
     part = cell.part
-    wrong = faults and cell.faults.wrong_part
-    notch_offset = wrong_notch_offset(cell) if wrong else part.notch_offset
+    offsets = wrong_notch_offsets(cell) if faults and cell.faults.wrong_part else None
     if free is None:
         tcp = fr3.TCP_OFFSET
         site = hand.add_site(name="tcp", pos=[0, 0, tcp])
@@ -324,64 +330,38 @@ def _add_part(
         body = spec.worldbody.add_body(name=name, pos=free[:3, 3], quat=_quat(free[:3, :3]))
         body.add_freejoint(name=f"{name}_free")
         collide = {"collide": PART_GROUP, "affinity": BOARD_GROUP}  # the pads: grip_pairs
-    edge = tcp + part.tcp_to_edge
-    top = edge - part.height
-    upper = edge - part.notch_depth
+    body.mass = part.mass
+    body.ipos = outline.centre_of_mass_ee(part) + [0.0, 0.0, tcp]
+    body.fullinertia = _full_inertia(outline.inertia_ee(part))
+    body.explicitinertial = True
+    edge = outline.edge_in_ee(part)[:3, 3] + [0.0, 0.0, tcp]  # the edge frame's origin
     green = [0.05, 0.45, 0.2, 1]
-    mass_per_volume = part.mass / (part.width * part.thickness * part.height)
     half_t = part.thickness / 2
-
-    def piece(label, x0, x1, z0, z1):
-        half = [(x1 - x0) / 2, half_t, (z1 - z0) / 2]
-        mass = mass_per_volume * 8 * half[0] * half[1] * half[2]
-        _geom(
-            body,
-            label.replace("part", name, 1),
-            half,
-            [(x0 + x1) / 2, 0, (z0 + z1) / 2],
-            green,
-            mass=mass,
-            **collide,
-        )
-
-    w2, n0, n1 = (
-        part.width / 2,
-        notch_offset - part.notch_width / 2,
-        notch_offset + part.notch_width / 2,
-    )
-    r = min(EDGE_RADIUS, half_t)
-    piece("part_upper", -w2, w2, top, upper)
-    piece("part_left", -w2, n0, upper, edge - r)
-    piece("part_right", n1, w2, upper, edge - r)
+    r = min(max(EDGE_RADIUS, part.chamfer), half_t)
     along_x = (np.sqrt(0.5), 0.0, np.sqrt(0.5), 0.0)  # a capsule's axis (its z) turned onto x
-    for label, x0, x1 in (("part_left", -w2, n0), ("part_right", n1, w2)):
-        label = label.replace("part", name, 1)
+    for piece in outline.pieces(part, offsets):
+        label = f"{name}_{piece.name}"
+        centre, half = np.array(piece.centre) + edge, np.array(piece.half)
+        if not piece.at_edge:
+            _geom(body, label, half, centre, green, mass=0, **collide)
+            continue
         # the edge's last r: a flat strip between two rounded corners (capsules along x)
-        half_x, centre = (x1 - x0) / 2, (x0 + x1) / 2
-        strip = [half_x, half_t - r, r / 2]
+        bottom = centre[2] + half[2]
+        _geom(
+            body, label, [half[0], half[1], half[2] - r / 2], centre - [0, 0, r / 2], green,
+            mass=0, **collide,
+        )
+        strip = [half[0], half_t - r, r / 2]
         if strip[1] > 0:
-            _geom(
-                body,
-                f"{label}_edge",
-                strip,
-                [centre, 0, edge - r / 2],
-                green,
-                **collide,
-                mass=mass_per_volume * 8 * strip[0] * strip[1] * strip[2],
-            )
+            pos = [centre[0], centre[1], bottom - r / 2]
+            _geom(body, f"{label}_edge", strip, pos, green, mass=0, **collide)
         for k, side in enumerate((-1.0, 1.0)):
             _geom(
-                body,
-                f"{label}_corner{k}",
-                [r, half_x - r, 0],
-                [centre, side * (half_t - r), edge - r],
-                green,
-                **collide,
-                quat=along_x,
-                mass=mass_per_volume * 2 * half_x * r * r,
-                kind=mujoco.mjtGeom.mjGEOM_CAPSULE,
+                body, f"{label}_corner{k}", [r, half[0] - r, 0],
+                [centre[0], side * (half_t - r), bottom - r], green, quat=along_x, mass=0,
+                kind=mujoco.mjtGeom.mjGEOM_CAPSULE, **collide,
             )
-    body.add_site(name=f"{name}_edge", pos=[0, 0, edge]).size = [0.001, 0, 0]
+    body.add_site(name=f"{name}_edge", pos=edge).size = [0.001, 0, 0]
     # The board's contact wrench on the part, summed inside mj_step (scoring only).
     contact = spec.add_sensor(
         name=f"{name}_board_contact",
@@ -394,6 +374,11 @@ def _add_part(
     contact.intprm = [CONTACT_DATA, CONTACT_NETFORCE, 1]
     if free is not None:
         grip_pairs(spec, body)
+
+
+def _full_inertia(inertia: np.ndarray) -> list[float]:
+    """MuJoCo's fullinertia order: ixx, iyy, izz, ixy, ixz, iyz."""
+    return [inertia[i, j] for i, j in ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))]
 
 
 def slot_geoms(
@@ -430,6 +415,20 @@ def slot_geoms(
             y, z = face - normal * t / 2
             half = (length / 2 + wt, t / 2, c / np.sqrt(2))
             boxes.append((name, half, (0, y, z), (sign * -np.pi / 4, 0.0)))
+    e = slot.end_lead_in
+    if e > 0:
+        # The same at the ends: the end walls rise e above the opening, chamfered 45 deg from
+        # their inner top edge down to it, across the mouth's whole width.
+        t = min(wt, 4 * e) / 2
+        across = gap / 2 + c
+        for name, sign in (("slot_end_lead_l", -1.0), ("slot_end_lead_r", 1.0)):
+            top_x = sign * (length / 2 + e + (wt - e) / 2)
+            boxes.append((f"{name}_top", ((wt - e) / 2, across, e / 2), (top_x, 0, e / 2), flat))
+            face = np.array([sign * (length / 2 + e / 2), e / 2])  # (x, z) of the face's centre
+            normal = np.array([-sign, 1.0]) / np.sqrt(2)  # into the mouth
+            x, z = face - normal * t / 2
+            half = (t / 2, across, e / np.sqrt(2))
+            boxes.append((name, half, (x, 0, z), (0.0, sign * np.pi / 4)))
     if c > 0 and kw / 2 < kh:
         # A square bar turned 45 deg on a shortened key: its upper half is the key's chamfered
         # top, two 45 deg faces meeting in a ridge line at the key's full height.

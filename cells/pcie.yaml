@@ -1,0 +1,140 @@
+# A full-length PCIe x16 graphics card inserted straight down into its x16 slot.
+# Every number is explained, with its source, in docs/cells.md.
+name: pcie
+description: PCIe x16 graphics card (full length, 312 mm) into its x16 slot, straight down
+
+part:
+  name: PCIe x16 graphics card, full length
+  width: 0.0840           # m, the x16 edge fingers: 82 contacts a side at 1.0 mm pitch, and the key
+  thickness: 0.00157      # m, PCB 1.57 mm (0.062 in)
+  height: 0.0080          # m, the edge-finger tab below the card's body
+  mass: 0.90              # kg, a full-length card with its cooler
+  notches:
+    - {offset: -0.03035, width: 0.0020, depth: 0.0045}  # m, the key between pins 11 and 12
+  body:                   # the card above its tab: 312 x 111.15 mm less the tab
+    width: 0.312          # m, full length
+    height: 0.10315       # m, standard height 111.15 mm, less the 8 mm tab
+    offset: 0.060         # m, its centre from the tab's: the tab lies towards the bracket
+    thickness: 0.00157    # m, the PCB's (the cooler's shape is not modelled, its mass is)
+  center_of_mass: {along: 0.060, across: 0.0, above_edge: 0.060}  # m, the cooler's middle, over the body's
+  grip: {along: 0.0, below_top: 0.0085}  # m, the fingers over the tab, on the card's top edge
+  chamfer: 0.0004         # m, the edge fingers' bevel
+
+slot:
+  clearance: 0.00030      # m, card slot 1.87 mm for a 1.57 mm card
+  end_clearance: 0.0010   # m
+  depth: 0.0060           # m, opening to floor
+  wall_thickness: 0.0020  # m
+  key_offset: -0.03035    # m, same as the card's key notch
+  key_width: 0.0014       # m
+  key_height: 0.0035      # m
+  success_depth: 0.0050   # m, edge 5 mm below the opening: the contacts are mated
+  lead_in: 0.0003         # m, 45 deg mouth chamfer on the side walls
+  end_lead_in: 0.0005     # m, 45 deg chamfer on the housing's end walls
+
+board:
+  size: [0.305, 0.244, 0.0016]         # m, ATX motherboard, 1.6 mm FR-4
+  pose: {xyz: [0.50, 0.0, 0.05], rpy_deg: [0, 0, 0]}
+  slot_pose: {xyz: [-0.03, -0.03, 0.0110], rpy_deg: [0, 0, 90]}
+  texture: assets/motherboard.png
+  randomisation: {xy: 0.05, yaw_deg: 15}
+
+taught:
+  global_view: {xyz: [0.0, 0.173, 0.42], rpy_deg: [180, 0, 90]}  # camera axis on the board centre
+  detailed_view: {xyz: [-0.03, -0.03, 0.11865], rpy_deg: [180, 0, 90]}
+  approach_height: 0.005  # m
+
+camera:
+  width: 640
+  height: 480
+  fx: 615.0
+  fy: 615.0
+  cx: 320.0
+  cy: 240.0
+  depth_min: 0.105
+  depth_max: 3.0
+  mount: {xyz: [0.065, 0.0, -0.09], rpy_deg: [0, -25, 0]}
+
+calibration:              # tools/calibrate.py: a ChArUco target beside the board
+  target:                 # printed at 100 % on A4 (OpenCV's CharucoBoard); measure the square
+    squares: [7, 5]
+    square: 0.030         # m
+    marker: 0.022         # m
+    dictionary: DICT_4X4_50
+  pose: {xyz: [0.55, 0.25, 0.05], rpy_deg: [0, 0, 0]}  # m, base frame, to a few cm: where it lies
+  distance: 0.40          # m, camera to target: the 7x5 target fills the image the hand leaves free
+  tilt_deg: 30            # deg, the views' largest tilt off the target's normal
+
+controller:
+  translational_stiffness: 3000.0
+  rotational_stiffness: 300.0
+  damping_ratio: 1.0
+  max_velocity: [0.15, 0.6]
+  max_acceleration: [0.6, 2.0]
+  max_jerk: [6.0, 20.0]
+  torque_rate_limit: 1000.0
+
+# contact: the encoding's thresholds are derived from press.force and part.width
+# (docs/cells.md, "Contact thresholds"); give force_threshold or moment_threshold to override.
+
+press:
+  force: 25.0
+  duration: 1.0
+  max_travel: 0.003
+  ramp_time: 0.15
+  reached_ratio: 0.95
+  hold_time: 0.05        # s, the estimate must stay at the force this long
+
+safety:
+  max_force: 60.0         # N, estimated; the press pushes 25 N, the arm's reflexes act at 80 N
+  workspace:              # m, base frame: the tool point stays 9-11 mm above the seated one
+    low: [0.25, -0.35, 0.148]
+    high: [0.80, 0.40, 0.65]
+  max_speed: 0.5          # m/s, measured; moves are planned at 0.15 at most: a runaway arm
+  joint_margin: 0.02     # rad, inside either end of each joint's range (the FR3's)
+
+franka:                   # a real arm's own reflexes (libfranka setCollisionBehavior)
+  contact_torque: [20.0, 20.0, 18.0, 18.0, 16.0, 14.0, 12.0]      # Nm, joints 1-7
+  collision_torque: [40.0, 40.0, 36.0, 36.0, 32.0, 28.0, 24.0]    # Nm
+  contact_force: [20.0, 20.0, 30.0, 25.0, 25.0, 25.0]             # N, Nm
+  collision_force: [80.0, 80.0, 80.0, 30.0, 30.0, 30.0]           # N, Nm
+
+rl:
+  alpha: 0.5
+  alpha_far: null         # alpha everywhere, as the table is trained (docs/skill.md)
+  alpha_range: 0.002      # m
+  step: 0.002
+  k_p: [1.0, 1.0, 0.3, 0.0, 0.0, 0.0]
+  reward_distance_weight: 150.0
+  max_steps: 50
+  eval_max_steps: 10
+  learning_rate: 0.2
+  discount: 0.9
+  epsilon: 0.2
+  initial_error: [0.002, 0.003]
+
+uncertainty:
+  model:
+    payload_mass_error: 0.1      # kg
+    payload_com_error: 0.01      # m
+    link_mass_error: 0.05
+    joint_friction_scale: 1.0
+  wrench:
+    torque_noise: 0.05           # Nm
+    torque_offset: 0.1           # Nm
+    observer_gain: 60.0          # 1/s
+    filter_hz: 30.0
+  camera:
+    depth_subpixel: 0.08
+    depth_baseline: 0.050
+    depth_dropout: 0.01
+    focal_error: 0.01
+    mount_translation_error: 0.001
+    mount_rotation_error_deg: 0.3
+  grasp:
+    # picked anew for every insertion. Along the edge: its storage slot's end play (+-0.4 mm)
+    # and the arm's repeatability (+-0.1 mm).
+    # Across it the parallel fingers centre the PCB. Along z the pick height repeats to +-0.1 mm.
+    translation: [0.0005, 0.00005, 0.0001]
+
+home_q: [0.0, -0.3, 0.0, -2.2, 0.0, 1.9, 0.785]
