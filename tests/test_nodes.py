@@ -25,7 +25,8 @@ from skills.nodes import (
     TeachCapture,
 )
 from skills.nodes.poses import taught_pose
-from skills.rl.qtable import as_policy, hand_made_table, new_table
+from skills.rl.encoding import index
+from skills.rl.qtable import Learner, as_policy, hand_made_table, new_table
 from skills.robot.interface import MotionStatus
 from skills.robot.mujoco import MujocoRobot, taught_robot
 from skills.teach_data import load_teach
@@ -532,3 +533,71 @@ def test_the_fine_insert_pushes_before_it_calls_a_part_seated(ram_cell, wrench, 
     status = node._after_move()
     assert len(robot.presses) == presses
     assert (status is Status.SUCCESS) == seated
+
+
+class _StepRobot(_StillRobot):
+    """A still robot that also takes (and forgets) the fine insert's step moves."""
+
+    def move_to(self, pose, speed, contact_speed=None):
+        self.moves = getattr(self, "moves", 0) + 1
+
+
+def _fine_insert_at_seat(cell, policy):
+    seat = cell.board.pose.matrix() @ cell.seated_in_board()
+    node = make(ResidualRLFineInsert)
+    node.setup(
+        robot=_StepRobot(seat, np.zeros(6)), cell=cell, rng=np.random.default_rng(0),
+        teach=1, policy=policy,
+    )
+    node.initialise = lambda: None  # no camera: the state is set by the test
+    node._T_seated, node._bias, node._checks = seat, np.zeros(6), []
+    node._steps = node._presses = node._vision_misses = 0
+    node._return, node._pending, node._goal = 0.0, None, None
+    node._stall, node._tried = [], set()
+    node._learner = as_policy(policy)
+    node._visual_error = lambda: np.zeros(6)
+    return node
+
+
+def _actions(node, states):
+    """The action the node takes at each of ``states`` (one step each)."""
+    taken = []
+    for state in states:
+        node._state = state
+        node._sense_and_move()
+        taken.append(node._pending[1])
+    return taken
+
+
+def test_a_greedy_table_whose_step_leaves_a_pushed_state_unchanged_tries_its_next_action(
+    ram_cell,
+):
+    table = new_table(ram_cell, "test")
+    end = (0, 0, -1, 0, -1, 0)  # pushed back, a moment: the part on an end or on the key
+    order = [1, 3, 0, 5, 4, 2]  # the table's ranking of the six actions in that state
+    table.q[index(end), order] = [6.0, 5.0, 4.0, 3.0, 2.0, 1.0]
+    node = _fine_insert_at_seat(ram_cell, table)
+    # the best action twice (one unchanged step may be friction), then the next best, each
+    # once, and round the table's order again once all six were tried
+    assert _actions(node, [end] * 9) == [1, 1, *order[1:], 1, 3]
+    # a changed state starts over: the best action again, twice before the next
+    free = (0, 0, 0, 0, 0, 0)
+    table.q[index(free), 0] = 1.0
+    assert _actions(node, [free, end, end, end]) == [0, 1, 1, 3]
+
+
+def test_a_state_not_pushed_back_keeps_the_tables_answer(ram_cell):
+    table = new_table(ram_cell, "test")
+    side = (1, 0, 0, 0, 0, 0)  # a side wall's friction, nothing pushing back along the axis
+    table.q[index(side), 2] = 1.0
+    node = _fine_insert_at_seat(ram_cell, table)
+    assert _actions(node, [side] * 5) == [2] * 5
+
+
+def test_a_learner_explores_by_epsilon_not_by_the_stall_rule(ram_cell):
+    table = new_table(ram_cell, "test")
+    end = (0, 0, -1, 0, -1, 0)
+    table.q[index(end), 4] = 1.0
+    learner = Learner(table, epsilon=0.0, learning_rate=0.0, discount=0.9)
+    node = _fine_insert_at_seat(ram_cell, learner)
+    assert _actions(node, [end] * 5) == [4] * 5

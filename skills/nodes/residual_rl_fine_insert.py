@@ -29,7 +29,7 @@ from skills import outline
 from skills.errors import VisionError
 from skills.nodes.base import SkillNode, integer, number, running
 from skills.nodes.poses import correction_port, estimated_seat, inserted_depth, seated_pose
-from skills.rl.actions import NAMES, action_vector
+from skills.rl.actions import N_ACTIONS, NAMES, action_vector
 from skills.rl.encoding import at_edge, belief, encode
 from skills.rl.qtable import as_policy
 from skills.rl.residual import combine, reward, visual_action
@@ -51,6 +51,12 @@ TARE_MAX_FORCE = 15.0  # [N] a free-space bias beyond this is a fault, not model
 STUCK_BLOCKS = 3
 STUCK_SPREAD = 0.0002  # [m] the blocked depths lie within this of each other
 STUCK_MIN_DEPTH = 0.0005  # [m] past the opening: in the slot, not on its edge
+# A greedy table answers a contact state with one action, however the part sits: a card on
+# the housing's end and a card on its key (the key is off centre, on the same side) read
+# the same signs. When the state, pushed back, stays the same this many steps, the table's
+# answer does not work for the part as it sits now: the next step takes its best action not
+# yet tried there. One unchanged step is not enough (joint friction can stall a step).
+STALL_STEPS = 2
 
 
 class Phase(enum.Enum):
@@ -121,6 +127,8 @@ class ResidualRLFineInsert(SkillNode):
         self._checks: list[float | None] = []  # each check's depth if blocked, else None
         self._goal = None
         self._pending = None  # (state, action) waiting for its reward
+        self._stall: list[tuple] = []  # the states the last steps started from
+        self._tried: set[int] = set()  # actions taken while the state has not changed
         self._return = 0.0
         self._learner = as_policy(self.policy)
         self._write(False)
@@ -223,7 +231,9 @@ class ResidualRLFineInsert(SkillNode):
             r = reward(False, False, s_xy, self._steps, self._limit(), w, kind)
             self._learn(r, done=False)
         u_h = visual_action(s_v, rl.k_p)
-        action = self._learner.act(self._state, self.rng)
+        action = self._learner.act(self._state, self.rng, self._stalled())
+        self._stall.append(self._state)
+        self._tried.add(action)
         self._pending = (self._state, action)
         u = combine(u_h, action_vector(action, rl.step), self._alpha(s_v))
         u[3:] = 0.0 if not any(rl.k_p[3:]) else u[3:]
@@ -238,6 +248,18 @@ class ResidualRLFineInsert(SkillNode):
             f"step {self._steps}: state {self._state}, action {NAMES[action]}, "
             f"s_xy {np.linalg.norm(s_v[:2]) * 1000:.2f} mm",
         )
+
+    def _stalled(self) -> frozenset:
+        """The actions to pass over: those taken since the state last changed, once it has
+        stayed the same, pushed back along the insertion axis, for STALL_STEPS steps (all
+        six tried: the table's order again); none otherwise."""
+        state = self._state
+        if self._stall[-1:] != [state] or len(self._tried) >= N_ACTIONS:
+            self._tried = set()
+        last = self._stall[-STALL_STEPS:]
+        if state[2] < 0 and len(last) == STALL_STEPS and all(s == state for s in last):
+            return frozenset(self._tried)
+        return frozenset()
 
     def _next_setpoint(self, u: np.ndarray) -> np.ndarray:
         """x_des = x_t + u_t, with the lateral set-point carried over from the last step.

@@ -196,9 +196,15 @@ class Greedy:
     def __init__(self, table: QTable):
         self.table = table
 
-    def act(self, state: tuple, rng: np.random.Generator) -> int:
-        """Return the best action of ``state``."""
-        return self.table.greedy(state, rng)
+    def act(self, state: tuple, rng: np.random.Generator, tried: frozenset = frozenset()) -> int:
+        """Return the best action of ``state`` that is not in ``tried`` (actions that have not
+        changed the contact where the part sits now); the best of all once all were tried."""
+        if not tried or len(tried) >= N_ACTIONS:
+            return self.table.greedy(state, rng)
+        row = self.table.q[index(state)].copy()
+        row[sorted(tried)] = -np.inf
+        best = np.flatnonzero(row == row.max())
+        return int(best[0] if len(best) == 1 else rng.choice(best))
 
     def observe(self, state, action, reward, next_state, done) -> None:
         """Nothing to learn."""
@@ -219,8 +225,9 @@ class Learner(Greedy):
         self.epsilon, self.learning_rate, self.discount = epsilon, learning_rate, discount
         self.reward_kind = reward_kind
 
-    def act(self, state: tuple, rng: np.random.Generator) -> int:
-        """Return an epsilon-greedy action."""
+    def act(self, state: tuple, rng: np.random.Generator, tried: frozenset = frozenset()) -> int:
+        """Return an epsilon-greedy action (``tried`` is not used: exploration already varies
+        the choice, and the update learns the greedy values whatever was chosen)."""
         return self.table.act(state, rng, self.epsilon)
 
     def observe(self, state, action, reward, next_state, done) -> None:
