@@ -22,7 +22,7 @@ def test_shipped_trees_and_cells_are_found_by_name_from_any_folder(tmp_path, mon
     assert resources.find("trees", "trees/insert.yaml") == ROOT / "trees" / "insert.yaml"
     assert resources.find("trees", "insert.xml") == ROOT / "trees" / "insert.xml"
     assert resources.find("cells", "cells/ssd.yaml") == ROOT / "cells" / "ssd.yaml"
-    assert resources.names("cells") == ["assembly", "ram", "ssd"]
+    assert resources.names("cells") == ["assembly", "pcie", "ram", "ssd"]
     assert "baselines/teach_spiral" in resources.names("trees")
 
 
@@ -33,7 +33,7 @@ def test_a_file_given_by_path_wins_over_a_shipped_name(tmp_path, monkeypatch):
 
 
 def test_an_unknown_name_lists_what_is_shipped():
-    with pytest.raises(ConfigError, match="nope: no such file.*shipped: assembly, ram, ssd"):
+    with pytest.raises(ConfigError, match="nope: no such file.*shipped: assembly, pcie, ram, ssd"):
         resources.find("cells", "nope")
     with pytest.raises(ValueError, match="'trees' or 'cells'"):
         resources.shipped("policies")

@@ -25,6 +25,7 @@ from skills.nodes import (
     TeachCapture,
 )
 from skills.nodes.poses import taught_pose
+from skills.rl.actions import NAMES
 from skills.rl.encoding import index
 from skills.rl.qtable import Learner, as_policy, hand_made_table, new_table
 from skills.robot.interface import MotionStatus
@@ -581,9 +582,9 @@ def test_a_greedy_table_whose_step_leaves_a_pushed_state_unchanged_tries_its_nex
     # once, and round the table's order again once all six were tried
     assert _actions(node, [end] * 9) == [1, 1, *order[1:], 1, 3]
     # a changed state starts over: the best action again, twice before the next
-    free = (0, 0, 0, 0, 0, 0)
-    table.q[index(free), 0] = 1.0
-    assert _actions(node, [free, end, end, end]) == [0, 1, 1, 3]
+    side = (1, 0, 0, 0, 0, 0)
+    table.q[index(side), 0] = 1.0
+    assert _actions(node, [side, end, end, end]) == [0, 1, 1, 3]
 
 
 def test_a_state_not_pushed_back_keeps_the_tables_answer(ram_cell):
@@ -601,3 +602,13 @@ def test_a_learner_explores_by_epsilon_not_by_the_stall_rule(ram_cell):
     learner = Learner(table, epsilon=0.0, learning_rate=0.0, discount=0.9)
     node = _fine_insert_at_seat(ram_cell, learner)
     assert _actions(node, [end] * 5) == [4] * 5
+
+
+def test_in_the_free_state_a_greedy_table_pushes_on(ram_cell):
+    table = new_table(ram_cell, "test")
+    free = (0, 0, 0, 0, 0, 0)  # nothing over its threshold, the press's reading too
+    table.q[index(free), NAMES.index("+x")] = 1.0  # a blind lateral move, as training left it
+    node = _fine_insert_at_seat(ram_cell, table)
+    assert _actions(node, [free] * 3) == [NAMES.index("+z")] * 3
+    learner = Learner(table, epsilon=0.0, learning_rate=0.0, discount=0.9)
+    assert learner.act(free, np.random.default_rng(0)) == NAMES.index("+x")  # training explores

@@ -188,6 +188,9 @@ def load_policy(path: Path, cell: Cell) -> QTable:
     return table
 
 
+PUSH = NAMES.index("+z")  # along the insertion axis, into the slot
+
+
 class Greedy:
     """Act greedily on a table; learn nothing (evaluation and deployment)."""
 
@@ -198,7 +201,15 @@ class Greedy:
 
     def act(self, state: tuple, rng: np.random.Generator, tried: frozenset = frozenset()) -> int:
         """Return the best action of ``state`` that is not in ``tried`` (actions that have not
-        changed the contact where the part sits now); the best of all once all were tried."""
+        changed the contact where the part sits now); the best of all once all were tried.
+
+        In the free state (no component over its threshold, after the investigative press
+        too) the answer is to push on along the insertion axis (:data:`PUSH`), whatever the
+        table holds: nothing touches the part, so no lateral step can follow from the wrench,
+        and the table's value there is what training's noise made of a blind move.
+        """
+        if not any(state):
+            return PUSH
         if not tried or len(tried) >= N_ACTIONS:
             return self.table.greedy(state, rng)
         row = self.table.q[index(state)].copy()
