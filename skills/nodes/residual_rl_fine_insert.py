@@ -7,7 +7,9 @@ over its threshold about the part's edge, or one with nothing pushing back along
 :func:`skills.rl.encoding.belief`), the investigative press makes it readable. So a part at the
 seated depth is always pushed before it is called seated, whatever moment it reads. The part is
 seated when a press stopped on force, or a step ended pushed back along the insertion axis, with
-the tool point at the seated pose.
+the tool point at the seated pose. A greedy table pushes on in the free state
+(:meth:`skills.rl.qtable.Greedy.act`), and where its answer leaves a pushed contact state
+unchanged for STALL_STEPS steps, the next step takes its best action not yet tried there.
 
 The node's phases (:class:`Phase`); CHECK takes no tick of its own::
 
