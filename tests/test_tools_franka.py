@@ -41,21 +41,30 @@ def test_bad_franka_options_are_one_usage_error(tool, argv, says, capsys):
     assert not any("Traceback" in line for line in err)
 
 
-def test_no_robot_at_the_address_is_one_error_line(capsys, monkeypatch):
+def test_no_robot_at_the_address_is_one_error_line(capsys, monkeypatch, tmp_path):
     pytest.importorskip("pylibfranka")
     from skills.robot.franky_sim import free_address
 
     monkeypatch.chdir(ROOT)
     host = free_address()  # nothing serves there
-    argv = ["trees/insert.yaml", "--robot", "franka", "--host", host, "--motion-only", "--quiet"]
+    runs = tmp_path / "runs"  # not the clone's runs/: a test leaves nothing in the clone
+    argv = ["trees/insert.yaml", "--robot", "franka", "--host", host, "--motion-only", "--quiet",
+            "--runs", str(runs)]
     assert _tool("run")(argv) == 2
-    err = capsys.readouterr().err.strip().splitlines()
+    err = _errors(capsys)
     assert len(err) == 1
     assert err[0].startswith(f"error: cannot connect to the Franka at {host}")
     assert _tool("bench")(["franka", "--host", host]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
+    err = _errors(capsys)
     assert len(err) == 1
     assert err[0].startswith(f"error: cannot connect to the Franka at {host}")
+
+
+def _errors(capsys) -> list[str]:
+    """Standard error's lines, less the one-time note that the 1 kHz loop is being compiled
+    (printed when this test is the first to need it)."""
+    lines = capsys.readouterr().err.strip().splitlines()
+    return [line for line in lines if not line.startswith("compiling ")]
 
 
 def test_the_realsense_camera_without_its_library_says_how_to_install_it(ram_cell):
