@@ -612,3 +612,14 @@ def test_in_the_free_state_a_greedy_table_pushes_on(ram_cell):
     assert _actions(node, [free] * 3) == [NAMES.index("+z")] * 3
     learner = Learner(table, epsilon=0.0, learning_rate=0.0, discount=0.9)
     assert learner.act(free, np.random.default_rng(0)) == NAMES.index("+x")  # training explores
+
+
+def test_where_no_rule_applies_a_greedy_table_draws_as_the_table_does(ram_cell):
+    table = new_table(ram_cell, "test")
+    tied = (0, 0, -1, 0, 1, 0)
+    table.q[index(tied), [0, 3, 5]] = 1.0  # three best actions: the tie is broken at random
+    policy = as_policy(table)
+    for seed in range(5):
+        one, two = np.random.default_rng(seed), np.random.default_rng(seed)
+        assert policy.act(tied, one) == table.greedy(tied, two)
+        assert one.random() == two.random()  # and the generator is left where it was
