@@ -254,6 +254,9 @@ def test_fine_insert_step_limit_ends_a_bad_policy(ram_cell, ram_model, ram_teach
     assert status is Status.FAILURE
     assert "not seated after 3 steps" in node.feedback_message
     assert depth < ram_cell.slot.success_depth
+    assert len(node._stall) == 3  # the stall rule's bookkeeping of this run ...
+    node.initialise()
+    assert node._stall == [] and node._tried == set()  # ... is not carried into the next
 
 
 @pytest.mark.sim
