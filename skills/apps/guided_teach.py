@@ -25,7 +25,7 @@ import py_trees
 from skills.apps.hardware import franka_with_camera
 from skills.apps.prompts import Prompts
 from skills.apps.runner import run_tree
-from skills.apps.teach import features_picture, save_taught, teach_tree
+from skills.apps.teach import check_cell_clearance, features_picture, save_taught, teach_tree
 from skills.cell import Cell
 from skills.errors import RobotError, SkillsError
 from skills.nodes.poses import TaughtPoses, taught_pose
@@ -293,10 +293,7 @@ def teach_by_guiding(
         travel = check_seat(robot, cell, T_seat, board_known)
         say(f"the part stops when pressed ({travel * 1000:.2f} mm): it is in its slot")
         views = derive_views(cell, T_seat)
-        if cell.board.pose is not None and cell.board.texture is not None:
-            from skills.sim.clearance import check_clearance  # the cell's scene, built once
-
-            check_clearance(cell, inverse(views.board) @ views.detailed)
+        check_cell_clearance(cell, inverse(views.board) @ views.detailed)
         poses = TaughtPoses(views.global_, views.detailed, T_seat)
         say("backing off to the detailed view, then to the global view, to capture them")
         frames = capture(robot, cell, poses, ("detailed", "global"))

@@ -77,9 +77,10 @@ def check_teach_cell(cell: Cell, on_robot: bool) -> None:
         taught_pose(name, cell, None)
 
 
-def check_cell_clearance(cell: Cell) -> None:
+def check_cell_clearance(cell: Cell, detailed_in_board: np.ndarray | None = None) -> None:
     """Where the cell's scene can be built (it gives the simulated board), check that the hand
-    clears the board on the way to the seat (:func:`skills.sim.clearance.check_clearance`).
+    clears the board on the way to the seat from the detailed view (board frame; default the
+    cell's) (:func:`skills.sim.clearance.check_clearance`).
 
     Raises:
         ConfigError: naming the body, what it meets, the pose and the distance.
@@ -87,7 +88,7 @@ def check_cell_clearance(cell: Cell) -> None:
     if cell.board.pose is not None and cell.board.texture is not None:
         from skills.sim.clearance import check_clearance  # MuJoCo: built once, here
 
-        check_clearance(cell)
+        check_clearance(cell, detailed_in_board)
 
 
 def _capture_views(robot, cell: Cell) -> tuple[dict, float]:

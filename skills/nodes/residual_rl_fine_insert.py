@@ -327,12 +327,10 @@ class ResidualRLFineInsert(SkillNode):
     def _after_move(self) -> Status:
         self._state = self._encode(self.robot.state().wrench_ee)
         self._blocked = self._state[2] < 0  # the board pushes back along the insertion axis
-        clear = belief(self._state)
-        if clear:
+        if belief(self._state):
             return self._check()
         if self.param("unclear") == "random":  # no press: a random state for an unclear one
-            if not clear:
-                self._state = tuple(int(s) for s in self.rng.integers(-1, 2, 6))
+            self._state = tuple(int(s) for s in self.rng.integers(-1, 2, 6))
             return self._check()
         p = self.cell.press
         self.robot.press(p.force, p.max_travel, p.duration)

@@ -37,9 +37,14 @@ class QTable:
     made_by: str
     meta: dict = field(default_factory=dict)
 
-    def greedy(self, state: tuple, rng: np.random.Generator) -> int:
-        """Return the best action of a state (ties broken at random)."""
+    def greedy(
+        self, state: tuple, rng: np.random.Generator, exclude: frozenset = frozenset()
+    ) -> int:
+        """Return the best action of a state not in ``exclude`` (ties broken at random)."""
         row = self.q[index(state)]
+        if exclude:
+            row = row.copy()
+            row[sorted(exclude)] = -np.inf
         best = np.flatnonzero(row == row.max())
         return int(best[0] if len(best) == 1 else rng.choice(best))
 
@@ -210,12 +215,7 @@ class Greedy:
         """
         if not any(state):
             return PUSH
-        if not tried or len(tried) >= N_ACTIONS:
-            return self.table.greedy(state, rng)
-        row = self.table.q[index(state)].copy()
-        row[sorted(tried)] = -np.inf
-        best = np.flatnonzero(row == row.max())
-        return int(best[0] if len(best) == 1 else rng.choice(best))
+        return self.table.greedy(state, rng, tried if len(tried) < N_ACTIONS else frozenset())
 
     def observe(self, state, action, reward, next_state, done) -> None:
         """Nothing to learn."""

@@ -15,6 +15,7 @@ import numpy as np
 
 from skills.cell import Cell, require_simulation
 from skills.errors import ConfigError
+from skills.transforms import inverse, make_transform
 
 STEPS = 40  # poses along the descent: 3 mm apart for a 100 mm one, finer than any housing
 PART_MARGIN = 0.0  # [m] the part may come as near as touching: it is centred in the opening
@@ -44,14 +45,15 @@ def check_clearance(cell: Cell, detailed_in_board: np.ndarray | None = None) -> 
     mujoco.mj_kinematics(model, data)
     carried, board = _geoms(model)
     tcp = model.site("tcp").id
-    T_tcp = _pose(data.site_xpos[tcp], data.site_xmat[tcp])
+    tcp_inv = inverse(_pose(data.site_xpos[tcp], data.site_xmat[tcp]))
     # each carried geom's pose in the tool-point frame
-    local = {g: np.linalg.inv(T_tcp) @ _pose(data.geom_xpos[g], data.geom_xmat[g]) for g in carried}
+    local = {g: tcp_inv @ _pose(data.geom_xpos[g], data.geom_xmat[g]) for g in carried}
     T_board = cell.board.pose.matrix()
     start = T_board @ detailed_in_board
     stop = T_board @ cell.slot_in_board() @ cell.ee_in_slot(-cell.slot.success_depth)
     part = {g for g in carried if model.body(model.geom_bodyid[g]).name == "part"}
-    worst = (np.inf, None)
+    margins = {g: PART_MARGIN if g in part else hand_margin(cell) for g in carried}
+    worst = np.inf
     first = None  # the first pose on the way down where a geom is too near
     for k in range(STEPS + 1):
         s = k / STEPS
@@ -61,17 +63,15 @@ def check_clearance(cell: Cell, detailed_in_board: np.ndarray | None = None) -> 
             G = T @ L
             data.geom_xpos[g] = G[:3, 3]
             data.geom_xmat[g] = G[:3, :3].ravel()
-        for g in carried:
-            margin = PART_MARGIN if g in part else hand_margin(cell)
+        for g, margin in margins.items():
             for b in board:
                 d = mujoco.mj_geomDistance(model, data, g, b, margin + 0.05, None)
-                if d - margin < worst[0]:
-                    worst = (d - margin, (g, b, T, d, margin))
+                worst = min(worst, d - margin)
                 if d - margin <= 0 and first is None:
                     first = (g, b, T.copy(), d, margin)
         if first is not None:
             raise _refusal(cell, model, *first, stop)
-    return float(worst[0])
+    return float(worst)
 
 
 def _refusal(cell, model, g, b, T, d, margin, stop) -> ConfigError:
@@ -131,7 +131,5 @@ def _geoms(model: mujoco.MjModel) -> tuple[list[int], list[int]]:
 
 
 def _pose(pos: np.ndarray, xmat: np.ndarray) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, :3] = np.asarray(xmat).reshape(3, 3)
-    T[:3, 3] = pos
-    return T
+    """A MuJoCo position and flat rotation matrix as a 4x4 transform."""
+    return make_transform(np.asarray(xmat).reshape(3, 3), pos)
