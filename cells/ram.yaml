@@ -68,6 +68,15 @@ controller:
   max_acceleration: [0.6, 2.0]
   max_jerk: [6.0, 20.0]
   torque_rate_limit: 1000.0
+  free_space:             # moves where nothing is near and the camera is not capturing
+    # Within the arm's Cartesian limits (libfranka: 1.7 m/s, 13 m/s^2, 6500 m/s^3; rotation
+    # 2.5 rad/s, 25 rad/s^2, 12500 rad/s^3). Each move is slowed further where a joint would
+    # pass half its speed limit (skills/control/joint_speed.py). At 0.7 m/s the move from home
+    # to the global view turns joint 4 at 2.06 rad/s (its limit 2.62), at 1.0 m/s at 2.73.
+    # 4 m/s^2 lets the impedance (3000 N/m) lag its set-point by 22 mm at most, in free space.
+    max_velocity: [0.7, 2.0]
+    max_acceleration: [4.0, 10.0]
+    max_jerk: [100.0, 250.0]
 
 # contact: the encoding's thresholds are derived from press.force and part.width
 # (docs/cells.md, "Contact thresholds"); give force_threshold or moment_threshold to override.
@@ -85,7 +94,7 @@ safety:
   workspace:              # m, base frame: the tool point stays 9-11 mm above the seated one
     low: [0.25, -0.35, 0.065]
     high: [0.80, 0.40, 0.65]
-  max_speed: 0.5          # m/s, measured; moves are planned at 0.15 at most: a runaway arm
+  max_speed: 1.0          # m/s, measured; moves are planned at 0.7 at most: a runaway arm
   joint_margin: 0.02     # rad, inside either end of each joint's range (the FR3's)
 
 franka:                   # a real arm's own reflexes (libfranka setCollisionBehavior)

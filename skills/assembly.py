@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from skills.cell import Board, Cell, Pose, Randomisation, Vec3, load_cell
+from skills.cell import Board, Cell, FreeSpace, Pose, Randomisation, Vec3, load_cell
 from skills.config import Source, parse, spec
 from skills.errors import ConfigError
 from skills.transforms import inverse, pose_matrix
@@ -124,6 +124,12 @@ class AssemblyFile:
     slots: tuple[SlotEntry, ...] = spec("the slots, in the order a tree fills them")
     tray: Tray = spec("the tray the parts are picked from")
     gripper: GripperSettings = spec("grasp settings", default=GripperSettings())
+    free_space: FreeSpace | None = spec(
+        "limits of the free-space moves while a part is held in the fingers (default: the "
+        "part cells' controller limits, not their free_space: a part held by friction only "
+        "creeps along the fingers in simulation as the hand moves fast, docs/cells.md)",
+        default=None,
+    )
 
 
 @dataclass(frozen=True)
@@ -313,6 +319,8 @@ def load_assembly(path: str | Path) -> Assembly:
                         f"{entry.cell} gives another '{section}' than {spec_.slots[0].cell}; "
                         "one arm, one camera: the part cells of an assembly must agree on it",
                     )
-        cells[entry.name] = _slot_cell(cell, entry, spec_.board, folder)
+        slot_cell = _slot_cell(cell, entry, spec_.board, folder)
+        held = dataclasses.replace(slot_cell.controller, free_space=spec_.free_space)
+        cells[entry.name] = dataclasses.replace(slot_cell, controller=held)
         slot_pockets[entry.name] = pocket
     return Assembly(spec_, str(path), cells, slot_pockets, src)

@@ -269,6 +269,16 @@ class Camera:
 
 
 @dataclass(frozen=True)
+class FreeSpace:
+    """Trajectory limits of the moves through free space, where the camera is not capturing
+    and nothing is near (to the views, the rough locate's steps, down to the approach pose)."""
+
+    max_velocity: tuple[float, float] = spec("translation and rotation", "m/s, rad/s")
+    max_acceleration: tuple[float, float] = spec("translation and rotation", "m/s^2, rad/s^2")
+    max_jerk: tuple[float, float] = spec("translation and rotation", "m/s^3, rad/s^3")
+
+
+@dataclass(frozen=True)
 class Controller:
     """Cartesian impedance controller and trajectory limits."""
 
@@ -281,6 +291,15 @@ class Controller:
     max_acceleration: tuple[float, float] = spec("trajectory limit", "m/s^2, rad/s^2")
     max_jerk: tuple[float, float] = spec("trajectory limit", "m/s^3, rad/s^3")
     torque_rate_limit: float = spec("joint torque rate limit", "Nm/s", gt=0, le=1000)
+    free_space: FreeSpace | None = spec(
+        "faster limits for moves through free space (default: the limits above)", default=None
+    )
+
+    def limits(self, free_space: bool = False) -> tuple[tuple, tuple, tuple]:
+        """Return (velocity, acceleration, jerk), each (translation, rotation), of a move
+        near the board, or (``free_space``) of one through free space."""
+        src = self.free_space if free_space and self.free_space is not None else self
+        return src.max_velocity, src.max_acceleration, src.max_jerk
 
 
 @dataclass(frozen=True)
@@ -941,15 +960,24 @@ def _check_relations(cell: Cell, src) -> None:
             raise src.error(
                 f"camera.{name}", f"must be inside the image (< {limit} px), got {value}"
             )
+    free = cell.controller.free_space
     lo, hi = cell.rl.initial_error
     if not 0 <= lo <= hi:
         raise src.error(
             "rl.initial_error", f"must be 0 <= min <= max, got {list(cell.rl.initial_error)}"
         )
     for name in ("max_velocity", "max_acceleration", "max_jerk"):
-        values = getattr(cell.controller, name)
-        if min(values) <= 0:
-            raise src.error(f"controller.{name}", f"must be > 0, got {list(values)}")
+        for key, limits in (("controller", cell.controller), ("controller.free_space", free)):
+            values = getattr(limits, name) if limits is not None else (1.0, 1.0)
+            if min(values) <= 0:
+                raise src.error(f"{key}.{name}", f"must be > 0, got {list(values)}")
+            arm = fr3.CARTESIAN_LIMITS[name]
+            if any(v > a for v, a in zip(values, arm, strict=True)):
+                raise src.error(
+                    f"{key}.{name}",
+                    f"must be within the arm's Cartesian limits {list(arm)} (translation, "
+                    f"rotation; libfranka's), got {list(values)}",
+                )
     if min(cell.board.size) <= 0:
         raise src.error("board.size", f"must be > 0 m each, got {list(cell.board.size)}")
 
@@ -1086,11 +1114,12 @@ def _check_workspace(cell: Cell, src) -> None:
 
 def _check_reflexes(cell: Cell, src) -> None:
     """The speed limit above the planned speed; the reflexes above the loop's limits, in order."""
-    planned = cell.controller.max_velocity[0]
+    planned = cell.controller.limits(free_space=True)[0][0]
     if cell.safety.max_speed <= planned:
+        key = "free_space.max_velocity" if cell.controller.free_space else "max_velocity"
         raise src.error(
             "safety.max_speed",
-            f"must be above controller.max_velocity ({planned} m/s), or every fast move stops, "
+            f"must be above controller.{key} ({planned} m/s), or every fast move stops, "
             f"got {cell.safety.max_speed}",
         )
     franka = cell.franka

@@ -632,8 +632,8 @@ RELATION_ERRORS = [
     ),
     pytest.param(
         "safety.max_speed",
-        lambda c: c.controller.max_velocity[0],
-        ["safety.max_speed must be above controller.max_velocity (0.15 m/s)", "got {v}"],
+        lambda c: c.controller.free_space.max_velocity[0],
+        ["safety.max_speed must be above controller.free_space.max_velocity (0.7 m/s)", "got {v}"],
         id="speed-limit-below-the-planned-speed",
     ),
     pytest.param(

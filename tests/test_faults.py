@@ -135,7 +135,7 @@ def test_a_spike_in_the_wrench_estimate_stops_the_motion_like_a_collision(ram_ce
 
 @pytest.mark.sim
 def test_a_drifting_force_bias_is_caught_before_the_part_touches_anything(ram_cell, tmp_path):
-    result, last = _run(ram_cell, ["wrench_drift=2"], tmp_path)
+    result, last = _run(ram_cell, ["wrench_drift=5"], tmp_path)  # 20 N by the fine insert
     assert not result.success and not result.seated_truth
     assert "with nothing touching (free space over the slot), over 15 N" in result.message
     assert result.max_contact_force_n == 0.0
@@ -144,7 +144,7 @@ def test_a_drifting_force_bias_is_caught_before_the_part_touches_anything(ram_ce
 
 @pytest.mark.sim
 def test_a_slow_drift_is_tared_away(ram_cell, tmp_path):
-    result, _ = _run(ram_cell, ["wrench_drift=0.5"], tmp_path)  # 5 N by the fine insert
+    result, _ = _run(ram_cell, ["wrench_drift=0.5"], tmp_path)  # 2 N by the fine insert
     assert result.success and result.seated_truth
 
 

@@ -32,7 +32,8 @@ def test_teach_then_insert(cell_name, request, tmp_path):
     assert len(lines) > 100
     header = json.loads(lines[0])["header"]
     assert header["seed"] == 1 and header["versions"]["mujoco"]  # what made the run, first
-    assert {"t", "changed", "pose", "wrench", "truth"} <= json.loads(lines[-2]).keys()
+    assert {"t", "phase", "changed", "pose", "wrench", "truth"} <= json.loads(lines[-3]).keys()
+    assert {"timeline", "phases", "start"} <= json.loads(lines[-2]).keys()  # where the time went
     last = json.loads(lines[-1])
     assert (last["result"], last["message"]) == ("SUCCESS", result.message)
     assert last["t"] == pytest.approx(result.sim_s, abs=0.001)  # the run's robot time, ended

@@ -430,7 +430,9 @@ def test_move_to_pose_fails_when_the_pose_is_out_of_reach(ram_cell, ram_model):
     node = make(MoveToPose, pose="global_view")
     with MujocoRobot(far, np.random.default_rng(0), model=ram_model) as robot:
         assert run(node, robot, cell=far) is Status.FAILURE
-    assert "short of global_view" in node.feedback_message
+    # out of reach: stopped short of it, or (a fast move) at a joint's end on the way
+    message = node.feedback_message
+    assert "short of global_view" in message or "joint limit: joint" in message
 
 
 @pytest.mark.sim
@@ -512,6 +514,9 @@ class _StillRobot:
     def hold(self):
         pass
 
+    def still_for(self):
+        return 1.0  # still for as long as anyone asks
+
 
 @pytest.mark.parametrize(
     ("wrench", "presses", "seated"),
@@ -542,7 +547,7 @@ def test_the_fine_insert_pushes_before_it_calls_a_part_seated(ram_cell, wrench, 
 class _StepRobot(_StillRobot):
     """A still robot that also takes (and forgets) the fine insert's step moves."""
 
-    def move_to(self, pose, speed, contact_speed=None):
+    def move_to(self, pose, speed, contact_speed=None, gentle=True):
         self.moves = getattr(self, "moves", 0) + 1
 
 

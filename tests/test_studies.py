@@ -53,7 +53,10 @@ def test_ablation_runs_every_row_and_writes_its_outputs(ram_cell, tmp_path):
 
 def test_the_summary_counts_the_trials_whose_true_force_passed_the_limit():
     def trial(row, force):
-        return studies.Trial(row, "-", 0, "0", True, True, 3, 3, 5.0, force, "0 0 0", "")
+        return studies.Trial(
+            row, "-", 0, "0", True, True, 3, 3, 5.0, force, 0.1, 0.1, 0.5, 5.0, "press=1.000",
+            "0 0 0", "",
+        )
 
     trials = [trial("full", 59.9), trial("full", 60.1), trial("full", 75.0), trial("no_rl", 10.0)]
     rows = studies.summarise(trials, 60.0)

@@ -198,6 +198,11 @@ class AssemblyResult:
     sim_s: float
     wall_s: float
     fault: str = ""
+    time_over_20n_s: float = 0.0  # with a true contact force over 20 N, the whole run
+    longest_over_20n_s: float = 0.0  # its longest continuous stretch
+    path_m: float = 0.0  # the tool point's path length
+    jerk: float = 0.0  # the tool point's mean jerk [m/s^3] (skills.apps.metrics.mean_jerk)
+    phases: dict | None = None  # robot time of each phase [s] (skills.apps.metrics.PHASES)
 
 
 class _SlotLogs:
@@ -208,6 +213,10 @@ class _SlotLogs:
         self.logs: dict[str, JsonLog] = {}
 
     def write(self, record: dict) -> None:
+        if "timeline" in record:  # the run's phases: every slot's plot shades its own part
+            for log in self.logs.values():
+                log.write(record)
+            return
         slot = self.slots.active or self.slots.assembly.slots[0]
         if slot not in self.logs:
             header = {**self.header, "slot": slot}
@@ -306,6 +315,7 @@ def run_assembly(
                 logs.close()
         tracker.finish()
         stops = robot.stops()
+        truth = robot.truth()
     parts = [tracker.part_result(s) for s in assembly.slots]
     seated = sum(p.success for p in parts)
     outcome = AssemblyResult(
@@ -319,6 +329,11 @@ def run_assembly(
         round(result.sim_s, 3),
         round(result.wall_s, 3),
         stops[0] if stops else "",
+        round(truth.time_over_budget, 3),
+        round(truth.longest_over_budget, 3),
+        result.path_m,
+        result.jerk,
+        result.phases,
     )
     if write:
         from skills.apps.plots import plot_wrench

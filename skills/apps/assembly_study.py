@@ -17,7 +17,9 @@ from pathlib import Path
 import numpy as np
 
 from skills import resources
+from skills.apps import studies
 from skills.apps.assembly import load_slots, run_assembly
+from skills.apps.metrics import wilson
 from skills.apps.pool import WorkerPool
 from skills.apps.studies import TRIAL_CAP
 from skills.assembly import Assembly, load_assembly
@@ -63,6 +65,11 @@ class _Worker:
             "success": result.success,
             "seated": result.seated,
             "sim_s": result.sim_s,
+            "over_20n_s": result.time_over_20n_s,
+            "longest_over_20n_s": result.longest_over_20n_s,
+            "path_m": result.path_m,
+            "jerk": result.jerk,
+            "phases": " ".join(f"{k}={v:.3f}" for k, v in (result.phases or {}).items()),
             "reason": "" if result.success else result.message,
         }
         for part in result.parts:
@@ -125,6 +132,7 @@ def summarise(assembly: Assembly, rows: list[dict]) -> list[dict]:
                 "name": slot,
                 "success": sum(ok),
                 "trials": len(rows),
+                "success_ci95": wilson(sum(ok), len(rows)),
                 "seated_truth": sum(truth),
                 "disagree": sum(a != b for a, b in zip(ok, truth, strict=True)),
                 "max_force_n": round(max(force), 1),
@@ -132,14 +140,24 @@ def summarise(assembly: Assembly, rows: list[dict]) -> list[dict]:
                 "slip_mm_mean": round(float(np.mean(slip)), 3),
                 "slip_mm_max": round(float(np.max(slip)), 3),
                 "cycle_s_mean": round(float(np.mean(cycle)), 2) if cycle else 0.0,
+                "cycle_s_p95": round(float(np.percentile(cycle, 95)), 2) if cycle else 0.0,
             }
         )
+    whole = [r["sim_s"] for r in rows]
+    success = sum(r["success"] for r in rows)
     out.append(
         {
             "name": "all parts",
-            "success": sum(r["success"] for r in rows),
+            "success": success,
             "trials": len(rows),
-            "mean_sim_s": round(float(np.mean([r["sim_s"] for r in rows])), 2),
+            "success_ci95": wilson(success, len(rows)),
+            "cycle_s_mean": round(float(np.mean(whole)), 2),
+            "cycle_s_p95": round(float(np.percentile(whole, 95)), 2),
+            "over_20n_s_mean": round(float(np.mean([r["over_20n_s"] for r in rows])), 3),
+            "over_20n_1s": sum(r["longest_over_20n_s"] > studies.OVER_20N_STRETCH for r in rows),
+            "path_m_mean": round(float(np.mean([r["path_m"] for r in rows])), 3),
+            "jerk_mean": round(float(np.mean([r["jerk"] for r in rows])), 2),
+            "phase_s_mean": studies.phase_means([r["phases"] for r in rows]),
         }
     )
     return out
@@ -147,22 +165,40 @@ def summarise(assembly: Assembly, rows: list[dict]) -> list[dict]:
 
 def markdown(rows: list[dict]) -> str:
     """The study's table."""
+
+    def ci(r):
+        low, high = r["success_ci95"]
+        return f"{low * 100:.1f}-{high * 100:.1f} %"
+
     lines = [
-        "| part | seated (robot) | seated (simulator) | disagree | peak force [N] | over limit "
-        "| slip mean / max [mm] | cycle mean [s] |",
-        "|---|---|---|---|---|---|---|---|",
+        "| part | seated (robot) | 95 % CI | seated (simulator) | disagree | peak force [N] | "
+        "over limit | slip mean / max [mm] | cycle mean / p95 [s] |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows[:-1]:
         lines.append(
-            f"| {r['name']} | {r['success']}/{r['trials']} | {r['seated_truth']}/{r['trials']} "
-            f"| {r['disagree']} | {r['max_force_n']} | {r['over_force_limit']} "
-            f"| {r['slip_mm_mean']} / {r['slip_mm_max']} | {r['cycle_s_mean']} |"
+            f"| {r['name']} | {r['success']}/{r['trials']} | {ci(r)} | "
+            f"{r['seated_truth']}/{r['trials']} | {r['disagree']} | {r['max_force_n']} | "
+            f"{r['over_force_limit']} | {r['slip_mm_mean']} / {r['slip_mm_max']} | "
+            f"{r['cycle_s_mean']} / {r['cycle_s_p95']} |"
         )
     last = rows[-1]
     lines.append(
-        f"| **all parts** | **{last['success']}/{last['trials']}** | | | | | | "
-        f"{last['mean_sim_s']} (whole run) |"
+        f"| **all parts** | **{last['success']}/{last['trials']}** | {ci(last)} | | | | | | "
+        f"{last['cycle_s_mean']} / {last['cycle_s_p95']} (whole run) |"
     )
+    lines += [
+        "",
+        f"Whole runs: over 20 N for more than 1 s in {last['over_20n_1s']} trials "
+        f"({last['over_20n_s_mean']} s over 20 N a trial, mean); tool-point path "
+        f"{last['path_m_mean']} m, jerk {last['jerk_mean']} m/s^3 (means).",
+        "",
+        "Where the robot time goes, mean seconds a trial (skills.apps.metrics.PHASES):",
+        "",
+        "| " + " | ".join(last["phase_s_mean"]) + " |",
+        "|---" * len(last["phase_s_mean"]) + "|",
+        "| " + " | ".join(f"{v:.2f}" for v in last["phase_s_mean"].values()) + " |",
+    ]
     return "\n".join(lines) + "\n"
 
 

@@ -39,6 +39,12 @@ class InsertionResult:
     wall_s: float
     max_contact_force_n: float
     message: str
+    cycle_s: float  # robot time from the tree's first tick to its verdict
+    time_over_20n_s: float  # with the true contact force over 20 N (mujoco_loop.FORCE_BUDGET)
+    longest_over_20n_s: float  # its longest continuous stretch
+    path_m: float  # the tool point's path length
+    jerk: float  # the tool point's mean jerk [m/s^3] (skills.apps.metrics.mean_jerk)
+    phases: dict  # robot time of each phase [s] (skills.apps.metrics.PHASES)
     board_offset: tuple[float, float, float]  # dx [m], dy [m], yaw [deg]
     policy: str
     run_dir: str
@@ -117,6 +123,12 @@ def run_insertion(
         round(result.wall_s, 3),
         round(final.max_contact_force, 2),
         message,
+        round(result.sim_s, 3),
+        round(final.time_over_budget, 3),
+        round(final.longest_over_budget, 3),
+        result.path_m,
+        result.jerk,
+        result.phases,
         offset,
         table.made_by,
         str(run_dir),

@@ -8,11 +8,13 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
+import matplotlib.patches  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import py_trees  # noqa: E402
 
 from skills import outline  # noqa: E402
+from skills.apps.metrics import PHASES  # noqa: E402
 from skills.cell import Cell  # noqa: E402
 from skills.files import save_figure_atomic  # noqa: E402
 from skills.rl.encoding import at_edge  # noqa: E402
@@ -45,17 +47,25 @@ def plot_wrench(log_path: Path, out: Path, cell: Cell) -> Path:
     """Plot Fz and Mx/My over time, estimated (solid) and true (dashed), presses shaded; the
     moments about the part's edge centre, as the contact state reads them, with the
     thresholds."""
-    records = [r for r in read_log(log_path) if "wrench" in r]  # ticks, not the end line
+    log = read_log(log_path)
+    records = [r for r in log if "wrench" in r]  # ticks, not the end lines
+    phases = next((r for r in log if "timeline" in r), None)
     fig, axes = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
+    shown = "investigative presses"
+    if records and phases:  # the run's phases (a log written before they were: the presses)
+        span = (records[0]["t"], records[-1]["t"])  # an assembly's log: this slot's ticks
+        _shade_phases(axes, phases["timeline"], phases["start"], span)
+        shown = "the run's phases"
     if records:
         t = np.array([r["t"] for r in records])
         est = np.array([r["wrench"] for r in records])
         true = np.array([r["truth"]["wrench"] if "truth" in r else [np.nan] * 6 for r in records])
         edge = outline.edge_in_ee(cell.part)[:3, 3]
         est, true = (np.array([at_edge(w, edge) for w in ws]) for ws in (est, true))
-        pressing = np.array([r["motion"].startswith("press:running") for r in records])
-        for ax in axes:
-            _shade(ax, t, pressing)
+        if not phases:
+            pressing = np.array([r["motion"].startswith("press:running") for r in records])
+            for ax in axes:
+                _shade(ax, t, pressing)
         axes[0].plot(t, est[:, 2], color="C0", label="Fz estimated")
         axes[0].plot(t, true[:, 2], color="C0", ls="--", alpha=0.6, label="Fz true")
         thr = cell.contact.force_threshold
@@ -69,15 +79,47 @@ def plot_wrench(log_path: Path, out: Path, cell: Cell) -> Path:
         axes[1].axhline(thr, color="grey", lw=0.8, ls=":", label=f"+-{thr:g} Nm")
     axes[0].set_ylabel("force, EE frame [N]")
     axes[1].set_ylabel("moment about the edge, EE frame [Nm]")
-    axes[1].set_xlabel("robot time [s] (shaded: investigative presses)")
+    axes[1].set_xlabel(f"robot time [s] (shaded: {shown})")
     for ax in axes:
         ax.legend(loc="upper left", fontsize=7, ncol=3)
         ax.grid(alpha=0.3)
+    if phases:  # which shade is which phase, under the title
+        handles = [
+            matplotlib.patches.Patch(color=PHASE_COLOURS[p], label=p)
+            for p in PHASES
+            if any(seg[1] == p for seg in phases["timeline"])
+        ]
+        fig.legend(
+            handles=handles,
+            loc="upper center",
+            bbox_to_anchor=(0.5, 0.955),
+            ncol=len(handles),
+            fontsize=7,
+            frameon=False,
+        )
     fig.suptitle(f"{cell.name}: contact wrench during the run")
     fig.tight_layout()
     save_figure_atomic(fig, out)
     plt.close(fig)
     return Path(out)
+
+
+# One light colour a phase (skills.apps.metrics.PHASES), shaded behind the wrench.
+PHASE_COLOURS = dict(
+    zip(PHASES, [matplotlib.colormaps["Pastel1"](i % 9) for i in range(len(PHASES))], strict=True)
+)
+PHASE_COLOURS["other"] = (0.95, 0.95, 0.95, 1.0)
+
+
+def _shade_phases(axes, timeline: list, start: float, span: tuple[float, float]) -> None:
+    """Shade each stretch of the run by its phase within ``span`` [s] of robot time;
+    ``start`` is the run's first robot time."""
+    for _node, phase, t0, t1 in timeline:
+        a, b = max(start + t0, span[0]), min(start + t1, span[1])
+        if b <= a:
+            continue
+        for ax in axes:
+            ax.axvspan(a, b, color=PHASE_COLOURS.get(phase, "white"), lw=0)
 
 
 def _shade(ax, t: np.ndarray, mask: np.ndarray) -> None:

@@ -17,6 +17,7 @@ import numpy as np
 import py_trees
 from py_trees.common import Status
 
+from skills.apps.metrics import RunMeter
 from skills.apps.plots import plot_tree, plot_wrench
 from skills.files import write_json_atomic
 from skills.versions import versions
@@ -34,6 +35,10 @@ class RunResult:
     ticks: int
     sim_s: float
     wall_s: float
+    timeline: tuple = ()  # [node, phase, t0, t1] of robot time from the start (RunMeter)
+    phases: dict | None = None  # robot time of each phase [s]
+    path_m: float = 0.0  # the tool point's path
+    jerk: float = 0.0  # the tool point's mean jerk [m/s^3] (skills.apps.metrics.mean_jerk)
 
 
 def statuses(root: py_trees.behaviour.Behaviour) -> dict[str, str]:
@@ -101,14 +106,20 @@ def tick_until_done(
     setup: dict,
     cap: float,
     period: float = TREE_PERIOD,
+    meter: RunMeter | None = None,
 ) -> tuple[Status, float]:
     """Set up and tick a tree (no log, no display) until it ends or ``cap`` seconds of robot
-    time pass, when the robot holds and the tree is stopped; return (status, robot time [s])."""
+    time pass, when the robot holds and the tree is stopped; return (status, robot time [s]).
+    A ``meter`` (started at the robot's time now) is fed every tick."""
     tree = py_trees.trees.BehaviourTree(root)
     tree.setup(timeout=py_trees.common.Duration.INFINITE, robot=robot, **setup)
     start = robot.state().time
     while robot.state().time - start < cap:
+        before = robot.state().time
         tree.tick()
+        if meter is not None:
+            state = robot.state()
+            meter.tick(root, before, state.time, state.pose_ee_in_base[:3, 3])
         if root.status in (Status.SUCCESS, Status.FAILURE):
             break
         robot.advance(period)
@@ -116,6 +127,8 @@ def tick_until_done(
         robot.hold()
         tree.interrupt()
         root.feedback_message = f"safety cap: {cap:.0f} s of robot time"
+    if meter is not None:
+        meter.finish(robot.state().time)
     return root.status, robot.state().time - start
 
 
@@ -147,12 +160,16 @@ def run_tree(
     tree.setup(timeout=py_trees.common.Duration.INFINITE, robot=robot, **setup)
     wall = time.perf_counter()
     start = robot.state().time
+    meter = RunMeter(start)
     last: dict[str, str] = {}
     ticks = 0
     status = "TIMEOUT"
     while robot.state().time - start < max_sim_s:
+        before = robot.state().time
         tree.tick()
         ticks += 1
+        state = robot.state()
+        meter.tick(root, before, state.time, state.pose_ee_in_base[:3, 3])
         if on_tick is not None:
             on_tick()
         now = statuses(root)
@@ -160,10 +177,10 @@ def run_tree(
         if changed and on_change is not None:
             on_change(root)
         if log is not None:
-            state = robot.state()
             record = {
                 "t": round(state.time, 4),
                 "tick": ticks,
+                "phase": meter.phase(),
                 "changed": changed,
                 "feedback": {
                     n.name.rpartition(".")[2]: n.feedback_message
@@ -192,7 +209,27 @@ def run_tree(
     )
     if status == "TIMEOUT":
         message = f"stopped after {max_sim_s:.0f} s of robot time; {failure_message(root)}"
-    if log is not None:  # the last line says how the run ended, and why
+    meter.finish(robot.state().time)
+    phases = meter.phase_seconds()
+    if log is not None:  # the timeline; the last line says how the run ended, and why
+        log.write(
+            {
+                "t": round(robot.state().time, 4),
+                "start": round(start, 4),
+                "timeline": meter.timeline,
+                "phases": phases,
+            }
+        )
         log.write({"t": round(robot.state().time, 4), "result": status, "message": message})
     tree.shutdown()
-    return RunResult(status, message, ticks, robot.state().time - start, time.perf_counter() - wall)
+    return RunResult(
+        status,
+        message,
+        ticks,
+        robot.state().time - start,
+        time.perf_counter() - wall,
+        tuple(meter.timeline),
+        phases,
+        round(meter.path_m(), 4),
+        round(meter.jerk(), 3),
+    )

@@ -26,6 +26,7 @@ matplotlib.use("Agg")  # charts are written to files: no display needed
 import matplotlib.pyplot as plt  # noqa: E402
 
 from skills import resources
+from skills.apps.metrics import PHASES, RunMeter, wilson
 from skills.apps.pool import WorkerPool
 from skills.apps.runner import TREE_PERIOD, attempt_counts, failure_message, tick_until_done
 from skills.apps.training import fine_insert_node
@@ -77,8 +78,13 @@ class Trial:
     seated_truth: bool  # the simulator's depth
     steps: int
     presses: int
-    sim_s: float
+    cycle_s: float  # robot time from the tree's first tick to its verdict
     max_force_n: float
+    over_20n_s: float  # with the true contact force over 20 N (mujoco_loop.FORCE_BUDGET)
+    longest_over_20n_s: float  # its longest continuous stretch
+    path_m: float  # the tool point's path length
+    jerk: float  # the tool point's mean jerk [m/s^3] (skills.apps.metrics.mean_jerk)
+    phases: str  # robot time of each phase [s], "move=1.2 settle=0.4 ..." (metrics.PHASES)
     grasp_mm: str  # the part in the hand off its taught grasp, EE x y z [mm] (hidden truth)
     reason: str
 
@@ -128,8 +134,9 @@ class _Worker:
         py_trees.blackboard.Blackboard.clear()
         node = fine_insert_node(cell.rl.eval_max_steps, **ablation_literals(row))
         table = self.random_table() if row == "random_rl" else self.table
-        status, sim_s = _tick(node, robot, cell, rng, self.teach, table)
-        return self._record(row, "-", trial, rng, status, sim_s, node.feedback_message)
+        meter = RunMeter(robot.state().time)
+        status, _ = _tick(node, robot, cell, rng, self.teach, table, meter)
+        return self._record(row, "-", trial, status, meter, node.feedback_message)
 
     def _comparison(self, row, board, trial, rng) -> Trial:
         robot = self.robot
@@ -139,13 +146,15 @@ class _Worker:
         start_trial(robot, cell, rng, moved=board == "moved")
         py_trees.blackboard.Blackboard.clear()
         root = load_tree(resources.tree("insert" if row == "full" else f"baselines/{row}"))
-        status, sim_s = _tick(root, robot, cell, rng, self.teach, self.table)
+        meter = RunMeter(robot.state().time)
+        status, _ = _tick(root, robot, cell, rng, self.teach, self.table, meter)
         reason = "" if status is Status.SUCCESS else failure_message(root)
-        return self._record(row, board, trial, rng, status, sim_s, reason)
+        return self._record(row, board, trial, status, meter, reason)
 
-    def _record(self, row, board, trial, rng, status, sim_s, reason) -> Trial:
+    def _record(self, row, board, trial, status, meter: RunMeter, reason) -> Trial:
         steps, presses = attempt_counts()
         truth = self.robot.truth()
+        phases = meter.phase_seconds()
         return Trial(
             row,
             board,
@@ -155,16 +164,21 @@ class _Worker:
             truth.seated(self.cell),
             steps,
             presses,
-            round(sim_s, 3),
+            round(self.robot.state().time - meter.start, 3),
             round(truth.max_contact_force, 2),
+            round(truth.time_over_budget, 3),
+            round(truth.longest_over_budget, 3),
+            round(meter.path_m(), 4),
+            round(meter.jerk(), 3),
+            " ".join(f"{k}={v:.3f}" for k, v in phases.items()),
             " ".join(f"{v * 1000:.3f}" for v in truth.grasp_offset),
             "" if status is Status.SUCCESS else reason,
         )
 
 
-def _tick(root, robot, cell, rng, teach, table) -> tuple[Status, float]:
+def _tick(root, robot, cell, rng, teach, table, meter) -> tuple[Status, float]:
     setup = {"cell": cell, "rng": rng, "teach": teach, "policy": table}
-    return tick_until_done(root, robot, setup, TRIAL_CAP, TREE_PERIOD)
+    return tick_until_done(root, robot, setup, TRIAL_CAP, TREE_PERIOD, meter)
 
 
 _WORKER: _Worker | None = None
@@ -209,29 +223,56 @@ def _progress(done: int, total: int, wall: float) -> None:
     sys.stderr.flush()
 
 
+# A trial whose true contact force stays over 20 N for longer than this, in one stretch, counts
+# in a row's ``over_20n_1s`` (a connector held under load that long can be damaged).
+OVER_20N_STRETCH = 1.0  # [s]
+
+
 def summarise(trials: list[Trial], force_limit: float) -> list[dict]:
-    """Return one row per (row, board): success count, trials, mean steps and sim time, the
-    peak true contact force and how many trials' peak passed ``force_limit`` [N] (the cell's
-    ``safety.max_force``, which the robot checks on its estimate)."""
+    """Return one row per (row, board): successes with their 95 % Wilson interval, trials,
+    mean steps, the cycle time's mean and 95th percentile, the peak true contact force, how
+    many trials' peak passed ``force_limit`` [N] (the cell's ``safety.max_force``, which the
+    robot checks on its estimate), the time over 20 N and how many trials held it over 20 N
+    longer than OVER_20N_STRETCH, the tool point's path and jerk, and each phase's mean time."""
     out = []
     keys = list(dict.fromkeys((t.row, t.board) for t in trials))
     for row, board in keys:
         group = [t for t in trials if (t.row, t.board) == (row, board)]
+        success = sum(t.success for t in group)
+        cycle = [t.cycle_s for t in group]
         entry = {
             "name": row,
-            "success": sum(t.success for t in group),
+            "success": success,
             "trials": len(group),
+            "success_ci95": wilson(success, len(group)),
             "mean_steps": round(float(np.mean([t.steps for t in group])), 2),
-            "mean_sim_s": round(float(np.mean([t.sim_s for t in group])), 2),
+            "cycle_s_mean": round(float(np.mean(cycle)), 2),
+            "cycle_s_p95": round(float(np.percentile(cycle, 95)), 2),
             "seated_truth": sum(t.seated_truth for t in group),
             "disagree": sum(t.success != t.seated_truth for t in group),
             "max_force_n": round(max(t.max_force_n for t in group), 1),
             "over_force_limit": sum(t.max_force_n > force_limit for t in group),
+            "over_20n_s_mean": round(float(np.mean([t.over_20n_s for t in group])), 3),
+            "over_20n_1s": sum(t.longest_over_20n_s > OVER_20N_STRETCH for t in group),
+            "path_m_mean": round(float(np.mean([t.path_m for t in group])), 3),
+            "jerk_mean": round(float(np.mean([t.jerk for t in group])), 2),
+            "phase_s_mean": phase_means([t.phases for t in group]),
         }
         if board != "-":
             entry["board"] = board
         out.append(entry)
     return out
+
+
+def phase_means(phases: list[str]) -> dict[str, float]:
+    """Each phase's mean robot time [s] over trials' ``phases`` ("move=1.2 settle=0.4 ...";
+    a trial that never met a phase counts 0 for it)."""
+    total = dict.fromkeys(PHASES, 0.0)
+    for text in phases:
+        for item in text.split():
+            name, seconds = item.split("=")
+            total[name] += float(seconds)
+    return {k: round(v / len(phases), 3) for k, v in total.items() if v > 0}
 
 
 def force_check(rows: list[dict], force_limit: float) -> str:
@@ -243,33 +284,53 @@ def force_check(rows: list[dict], force_limit: float) -> str:
 
 
 def markdown(study: str, rows: list[dict]) -> str:
-    """Return the study's table beside the paper's figures."""
-    lines = []
-    if study == "ablation":
-        lines += [
-            "| row | success | paper, RAM (of 200) | mean steps | mean sim s | seated (truth) | "
-            "verdict disagrees | peak force N | over the force limit |",
-            "|---|---|---|---|---|---|---|---|---|",
+    """Return the study's table beside the paper's figures, and where each row's robot time
+    goes (the mean seconds of each phase)."""
+    ablation = study == "ablation"
+    board = "" if ablation else " board |"
+    paper = " paper, RAM (of 200) |" if ablation else " paper, RAM |"
+    lines = [
+        f"| row |{board} success | 95 % CI |{paper} mean steps | cycle s, mean | cycle s, p95 | "
+        "seated (truth) | verdict disagrees | peak force N | over the force limit | "
+        "over 20 N > 1 s | s over 20 N, mean | path m, mean | jerk m/s^3, mean |",
+        "|---" * (14 if ablation else 15) + "|",
+    ]
+    for r in rows:
+        low, high = r["success_ci95"]
+        ours = f"{r['success']}/{r['trials']}"
+        cells = [r["name"]] + ([] if ablation else [r["board"]])
+        theirs = PAPER_ABLATION[r["name"]] if ablation else PAPER_COMPARISON[r["name"], r["board"]]
+        cells += [
+            ours,
+            f"{low * 100:.1f}-{high * 100:.1f} %",
+            theirs,
+            r["mean_steps"],
+            r["cycle_s_mean"],
+            r["cycle_s_p95"],
+            r["seated_truth"],
+            r["disagree"],
+            r["max_force_n"],
+            r["over_force_limit"],
+            r["over_20n_1s"],
+            r["over_20n_s_mean"],
+            r["path_m_mean"],
+            r["jerk_mean"],
         ]
-        for r in rows:
-            lines.append(
-                f"| {r['name']} | {r['success']}/{r['trials']} | {PAPER_ABLATION[r['name']]} | "
-                f"{r['mean_steps']} | {r['mean_sim_s']} | {r['seated_truth']} | "
-                f"{r['disagree']} | {r['max_force_n']} | {r['over_force_limit']} |"
-            )
-    else:
-        lines += [
-            "| row | board | success | paper, RAM | mean steps | mean sim s | seated (truth) | "
-            "verdict disagrees | peak force N | over the force limit |",
-            "|---|---|---|---|---|---|---|---|---|---|",
-        ]
-        for r in rows:
-            paper = PAPER_COMPARISON[r["name"], r["board"]]
-            lines.append(
-                f"| {r['name']} | {r['board']} | {r['success']}/{r['trials']} | {paper} | "
-                f"{r['mean_steps']} | {r['mean_sim_s']} | {r['seated_truth']} | "
-                f"{r['disagree']} | {r['max_force_n']} | {r['over_force_limit']} |"
-            )
+        lines.append("| " + " | ".join(str(c) for c in cells) + " |")
+    lines += [
+        "",
+        "Where the robot time goes, mean seconds a trial (skills.apps.metrics.PHASES):",
+        "",
+    ]
+    met = [p for p in PHASES if any(p in r["phase_s_mean"] for r in rows)]
+    lines += [
+        "| row |" + board + " " + " | ".join(met) + " |",
+        "|---" * (len(met) + (1 if ablation else 2)) + "|",
+    ]
+    for r in rows:
+        cells = [r["name"]] + ([] if ablation else [r["board"]])
+        cells += [f"{r['phase_s_mean'].get(p, 0.0):.2f}" for p in met]
+        lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + f"\n\n{VERSIONS_PREFIX}{versions_line()}\n"
 
 

@@ -146,3 +146,12 @@ TCP_OFFSET = 0.1034  # [m] along hand z
 
 TORQUE_LIMITS = tuple(link.torque_limit for link in LINKS)
 JOINT_RANGES = np.array([link.joint_range for link in LINKS], float).T.copy()  # (2, 7) [rad]
+# Joint speed limits [rad/s] (Franka's FR3 control parameters, docs/specs.md section 4, S25a)
+JOINT_SPEED_LIMITS = (2.62, 2.62, 2.62, 2.62, 5.26, 4.18, 5.26)
+# The Cartesian limits libfranka holds a commanded trajectory to (translation [m/s, m/s^2,
+# m/s^3], rotation [rad/s, rad/s^2, rad/s^3]; libfranka's rate_limiting.h, docs/specs.md S25a)
+CARTESIAN_LIMITS = {
+    "max_velocity": (1.7, 2.5),
+    "max_acceleration": (13.0, 25.0),
+    "max_jerk": (6500.0, 12500.0),
+}

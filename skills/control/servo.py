@@ -47,6 +47,11 @@ SPIRAL_SLIP = 1.5  # a spiral's part slides at most this times its path speed (o
 PRESS_KI = 10.0  # [1/s] integral gain of the press's force loop
 PRESS_CONTACT = 0.5  # the force loop acts once the estimate is past this share of the force
 PRESS_I_MAX = 0.4  # its correction is at most this share of the force
+# The hand counts as still below both speeds (the law keeps since when: Slot.STILL_SINCE). A
+# camera's frame blurs by speed x exposure: at 2 mm/s over a 33 ms exposure (a 30 fps camera's
+# longest) 0.07 mm, 0.4 px at 0.1 m with 615 px focal length; at 0.02 rad/s 0.4 px anywhere.
+STILL_SPEED = 0.002  # [m/s] the tool point
+STILL_RATE = 0.02  # [rad/s]
 
 
 class Slot(enum.IntEnum):
@@ -69,6 +74,7 @@ class Slot(enum.IntEnum):
     START_SPEED = 14  # [m/s] every command: the tool point's speed when it started
     # [m/s] a move's speed cap in contact, kept through the hold that follows it (0: none)
     CONTACT_SPEED = 15
+    STILL_SINCE = 16  # [s] since when the hand has been still (STILL_SPEED; -1: moving)
 
 
 class Int(enum.IntEnum):
@@ -146,7 +152,9 @@ class State(NamedTuple):
     profiles: np.ndarray  # (4, 8, 5) trajectory jerk profiles
     T_start: np.ndarray  # (4, 4) trajectory start
     event: np.ndarray  # (8,) time, travel, wrench (6) at the event
-    peak_force: np.ndarray  # (1,) [N] true contact force, peak since reset (simulation)
+    # (4,) the true contact force, for scoring (simulation): its peak [N], the time over
+    # FORCE_BUDGET [s], the stretch over it now and the longest [s] (skills.robot.mujoco_loop)
+    contact_truth: np.ndarray
     breach: np.ndarray  # (4,) kind, value, limit, axis of the limit that stopped a motion
     q: np.ndarray  # (7,) joint angles of this tick [rad]
     dq: np.ndarray  # (7,) joint speeds of this tick [rad/s]
@@ -174,7 +182,7 @@ def new_state(terms: Terms, observer: ObserverState) -> State:
         np.zeros((4, 8, 5)),
         np.eye(4),
         np.zeros(8),
-        np.zeros(1),
+        np.zeros(4),
         np.zeros(4),
         np.zeros(7),
         np.zeros(7),
@@ -388,7 +396,22 @@ def command(params, state, t):
     )
     tau = limit_torque(tau, state.tau, params.torque_rate, params.dt, params.tau_limits)
     state.tau[:] = tau
+    _track_stillness(state, t)
     return tau
+
+
+@njit(cache=True)
+def _track_stillness(state, t):
+    """Keep in ``command[Slot.STILL_SINCE]`` since when the measured twist has been under
+    STILL_SPEED and STILL_RATE (-1 while it is not)."""
+    v = state.twist
+    still = v[0] ** 2 + v[1] ** 2 + v[2] ** 2 <= STILL_SPEED**2 and (
+        v[3] ** 2 + v[4] ** 2 + v[5] ** 2 <= STILL_RATE**2
+    )
+    if not still:
+        state.command[Slot.STILL_SINCE] = -1.0
+    elif state.command[Slot.STILL_SINCE] < 0.0:
+        state.command[Slot.STILL_SINCE] = t
 
 
 # the law and every file it calls into, compiled together (skills.control.compiled)

@@ -18,6 +18,10 @@ from skills.vision.frames import frame_problem
 
 Number = float | int  # ports a YAML or XML author may fill with 25 or 25.0
 CAMERA_RETRIES = 3  # unusable frames in a row a vision node waits through before it fails
+# A frame shows the hand where it is only once the hand has been still for the frame's exposure
+# and its latency: two frame periods of a 30 fps camera (the D435's colour stream, docs/specs.md).
+# A vision node captures, and the fine insert tares, only then (Robot.still_for).
+STILL_TIME = 2 / 30  # [s]
 SLOT_OBJECTS = ("cell", "teach", "policy")  # in an assembly, each slot's own
 
 
@@ -44,6 +48,9 @@ class SkillNode(BehaviourWithPorts):
 
     NEEDS: tuple[str, ...] = ("robot", "cell")
     MOTION: bool = False  # the node only moves the arm through free space (no camera, no contact)
+    # What the node is doing while it runs, one of skills.apps.metrics.PHASES: the run's
+    # timeline (where the seconds go). A node whose work has stages sets self.activity.
+    ACTIVITY: str = "other"
     LIMITS: dict[str, tuple[float, float]] = {}  # port: (lowest, highest) the node accepts
 
     def __init__(self, name: str, behaviour_class_name: str | None = None, **kwargs: Any):
@@ -53,6 +60,7 @@ class SkillNode(BehaviourWithPorts):
         self._deadline = np.inf
         self._port_error = ""
         self._dropped = ""  # why the part is gone from the hand, while the hand backs off
+        self.activity = self.ACTIVITY
 
     # In an assembly the cell, the teach data and the policy are those of the slot the tree
     # is filling (UseSlot chose it), so the nodes made for one part work slot by slot.
@@ -138,6 +146,14 @@ class SkillNode(BehaviourWithPorts):
         self.logger.debug(f"{self.name}: {message}")
         return Status.FAILURE
 
+    def hand_still(self) -> bool:
+        """Return whether the hand has been still for STILL_TIME (a sharp frame, a clean
+        tare); if not, the node's activity is settling."""
+        if self.robot.still_for() >= STILL_TIME:
+            return True
+        self.activity = "settle"
+        return False
+
     def capture_frame(self):
         """Return (frame, '') or (None, what is wrong): no frame, or one that shows nothing."""
         try:
@@ -200,7 +216,9 @@ def _failing_on_bad_ports(method, name: str):
     return wrapper
 
 
-def running(node: py_trees.behaviour.Behaviour, message: str) -> Status:
-    """Return RUNNING with a progress message."""
+def running(node: py_trees.behaviour.Behaviour, message: str, activity: str = "") -> Status:
+    """Return RUNNING with a progress message (and, if given, the node's activity now)."""
     node.feedback_message = message
+    if activity:
+        node.activity = activity
     return Status.RUNNING

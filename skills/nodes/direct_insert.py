@@ -20,6 +20,7 @@ class DirectInsert(SkillNode):
     The seated pose is the taught one, moved by ``correction`` when a rough locate gave one.
     """
 
+    ACTIVITY = "press"
     NEEDS = ("robot", "cell", "teach")
     LIMITS = {"force": (0.1, 60.0), "timeout": (0.01, 600.0)}
     INPUT_PORTS = {

@@ -13,6 +13,7 @@ class InvestigativePress(SkillNode):
     """Press with ``force`` along EE z for at most ``duration``, stopping at the force or at
     ``max_travel`` (the paper: 25 N, 1 s, 3 mm); outputs the wrench read when it stopped."""
 
+    ACTIVITY = "press"
     LIMITS = {"force": (0.1, 60.0), "duration": (0.01, 5.0), "max_travel": (1e-4, 0.02)}
     INPUT_PORTS = {
         "force": number("press force [N] (default: the cell's)"),

@@ -13,18 +13,22 @@ from skills.transforms import rotvec
 
 REACH_ATOL = 0.005  # [m] the measured pose within this of the goal counts as arrived
 REACH_ANGLE = 2.0  # [deg]
-SETTLE_TIME = 1.0  # [s] allowed after the set-point arrived
+SETTLE_TIME = 1.0  # [s] allowed after the set-point arrived, to reach the goal and rest there
 
 
 class MoveToPose(SkillNode):
     """Move the tool point to a taught pose (``global_view``, ``detailed_view``, ``seated``)."""
 
     MOTION = True
+    ACTIVITY = "move"
     NEEDS = ("robot", "cell")
     LIMITS = {"speed": (1e-4, 1.0), "timeout": (0.01, 600.0)}
     INPUT_PORTS = {
         "pose": PortInformation(PoseName, required=True, description=f"one of {POSE_NAMES}"),
-        "speed": number("translational speed limit [m/s] (default: the cell's)"),
+        "speed": number(
+            "translational speed limit [m/s] (default: the cell's; to the global view, its "
+            "free-space one)"
+        ),
         "timeout": number("robot-time limit [s]", 30.0),
     }
     OUTPUT_PORTS = {}
@@ -39,7 +43,10 @@ class MoveToPose(SkillNode):
             return
         self._goal = goal
         self._settle_until = None
-        self.robot.move_to(goal, self.param("speed", self.cell.controller.max_velocity[0]))
+        self.activity = "move"
+        # the global view is high over the board: free space; the others are near it
+        free = self.param("pose") == "global_view"
+        self.robot.move_to(goal, self.param("speed"), free_space=free)
         self.start_deadline(self.param("timeout"))
 
     def update(self) -> Status:
@@ -57,17 +64,19 @@ class MoveToPose(SkillNode):
         return running(self, f"moving to {self.param('pose')}")
 
     def _arrived(self) -> Status:
-        """SUCCESS once the measured pose is at the goal; the set-point may be out of reach."""
+        """SUCCESS once the measured pose is at the goal and the hand at rest there (or, at
+        the goal, once the settling time is over); the set-point may be out of reach."""
         T = self.robot.state().pose_ee_in_base
         shift = float(np.linalg.norm(T[:3, 3] - self._goal[:3, 3]))
         angle = float(np.degrees(np.linalg.norm(rotvec(T[:3, :3] @ self._goal[:3, :3].T))))
-        if shift <= REACH_ATOL and angle <= REACH_ANGLE:
-            self.feedback_message = f"at {self.param('pose')}"
-            return Status.SUCCESS
         if self._settle_until is None:
             self._settle_until = self.now() + SETTLE_TIME
+        at_goal = shift <= REACH_ATOL and angle <= REACH_ANGLE
+        if at_goal and (self.hand_still() or self.now() >= self._settle_until):
+            self.feedback_message = f"at {self.param('pose')}"
+            return Status.SUCCESS
         if self.now() < self._settle_until:
-            return running(self, f"settling at {self.param('pose')}")
+            return running(self, f"settling at {self.param('pose')}", "settle")
         return self.fail(
             f"stopped {shift * 1000:.0f} mm, {angle:.1f} deg short of {self.param('pose')}: "
             "out of the arm's reach, or blocked"

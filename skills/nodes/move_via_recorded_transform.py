@@ -9,11 +9,16 @@ from skills.nodes.base import SkillNode, number, running
 from skills.nodes.poses import correction_port
 from skills.transforms import pose_matrix
 
-APPROACH_SPEED = 0.02  # [m/s] the last stretch, along the insertion axis
+# [m/s] the last stretch, along the insertion axis, in free space: it ends taught.approach_height
+# (5 mm) above the opening. Even undamped, the arm's impedance would carry it at most
+# v sqrt(m / K) past its set-point (a 4 kg arm at 3000 N/m: 3.7 mm); measured, it stops about
+# 2 mm short of the set-point, lagging, and settles onto it.
+APPROACH_SPEED = 0.1
 
 
 class MoveViaRecordedTransform(SkillNode):
-    """Move to T_now g_x_d, the detailed-image pose above the slot, wherever the board is now.
+    """Move to T_now g_x_d, the detailed-image pose above the slot, wherever the board is now,
+    and come to rest there (the hand still: what follows touches the board, or looks at it).
 
     With ``correction`` (from PBVSRoughLocate) the goal is ``correction T_detailed``: the same
     pose, but from where the global view matched exactly rather than where the arm stopped (a
@@ -25,11 +30,15 @@ class MoveViaRecordedTransform(SkillNode):
     """
 
     MOTION = True
+    ACTIVITY = "move"
     NEEDS = ("robot", "cell", "teach")
     LIMITS = {"speed": (1e-4, 1.0), "approach": (0.0, 0.2), "timeout": (0.01, 600.0)}
     INPUT_PORTS = {
         "correction": correction_port(),
-        "speed": number("translational speed limit to the approach pose [m/s]", 0.1),
+        "speed": number(
+            "translational speed limit to the approach pose [m/s] (default: the cell's "
+            "free-space one)"
+        ),
         "approach": number("last stretch, along the insertion axis [m]", 0.04),
         "timeout": number("robot-time limit [s]", 30.0),
     }
@@ -43,7 +52,8 @@ class MoveViaRecordedTransform(SkillNode):
         else:
             self._goal = correction @ self.teach.T_detailed
         via = self._goal @ pose_matrix((0.0, 0.0, -self.param("approach")))
-        self.robot.move_to(via, self.param("speed"))
+        self.robot.move_to(via, self.param("speed"), free_space=True)
+        self.activity = "move"
         self._leg = "approach pose"
         self.start_deadline(self.param("timeout"))
 
@@ -53,9 +63,16 @@ class MoveViaRecordedTransform(SkillNode):
         if error:
             return self.fail(f"could not reach the {self._leg}: {error}")
         if done and self._leg == "approach pose":
-            self.robot.move_to(self._goal, APPROACH_SPEED)
+            self.robot.move_to(self._goal, APPROACH_SPEED, free_space=True)
             self._leg = "detailed view"
-            return running(self, "approaching the detailed view along the insertion axis")
+            return running(
+                self, "approaching the detailed view along the insertion axis", "approach"
+            )
+        if done and not self.hand_still():  # what comes next touches, or looks: still first
+            if self.past_deadline():
+                self.robot.hold()
+                return self.fail(f"the hand did not come to rest within {self.param('timeout')} s")
+            return running(self, "settling at the detailed view")
         if done:
             offset = np.linalg.norm(self.robot.state().pose_ee_in_base[:3, 3] - self._goal[:3, 3])
             self.feedback_message = f"at the detailed view ({offset * 1000:.1f} mm from it)"

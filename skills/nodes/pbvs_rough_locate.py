@@ -11,8 +11,6 @@ from skills.nodes.base import CAMERA_RETRIES, SkillNode, integer, number, runnin
 from skills.transforms import inverse, make_transform, rotvec, rotvec_matrix
 from skills.vision.pbvs import ee_error_from_camera, locate, masked_keyframe
 
-SERVO_SPEED = 0.05  # [m/s] each PBVS step, in free space
-
 
 def servo_step(E: np.ndarray, gain: float) -> np.ndarray:
     """Return the EE-frame increment of the PBVS law for the current EE in the target frame E.
@@ -31,6 +29,7 @@ class PBVSRoughLocate(SkillNode):
     board now sits at C times where it was taught (C = T_ee_now inv(T_ee_taught)).
     """
 
+    ACTIVITY = "servo"
     NEEDS = ("robot", "cell", "rng", "teach")
     LIMITS = {
         "gain": (0.01, 1.5),
@@ -40,7 +39,7 @@ class PBVSRoughLocate(SkillNode):
         "timeout": (0.01, 600.0),
     }
     INPUT_PORTS = {
-        "gain": number("lambda: share of the error corrected per step", 0.8),
+        "gain": number("lambda: share of the error corrected per step", 1.0),
         "tolerance": number("translation error to stop at [m]", 0.001),
         "angle_tolerance": number("rotation error to stop at [deg]", 0.5),
         "max_steps": integer("steps before giving up", 15),
@@ -76,6 +75,8 @@ class PBVSRoughLocate(SkillNode):
         if self.past_deadline():
             self.robot.hold()
             return self.fail(f"no convergence within {self.param('timeout')} s of robot time")
+        if not self.hand_still():
+            return running(self, "waiting for the hand to be still for the frame")
         frame, problem = self.capture_frame()
         if frame is None:
             self._bad_frames += 1
@@ -117,9 +118,12 @@ class PBVSRoughLocate(SkillNode):
         delta = servo_step(E, self.param("gain"))
         base = self._goal if self._goal is not None else frame.pose_ee_in_base
         self._goal = base @ make_transform(rotvec_matrix(delta[3:]), delta[:3])
-        self.robot.move_to(self._goal, SERVO_SPEED)
+        # A step through free space, the camera not capturing until the hand is still again.
+        self.robot.move_to(self._goal, free_space=True)
         self._moving = True
         self._steps += 1
         return running(
-            self, f"step {self._steps}: {shift * 1000:.1f} mm, {np.degrees(angle):.2f} deg off"
+            self,
+            f"step {self._steps}: {shift * 1000:.1f} mm, {np.degrees(angle):.2f} deg off",
+            "servo",
         )

@@ -46,6 +46,11 @@ MAX_LEAD = 0.003  # [m] the set-point never leads the measured pose by more (~9 
 # own (unbraked, the part struck the key, a chamfer or the slot's floor at 11-17 mm/s: 60-90 N
 # for a millisecond).
 CONTACT_SPEED = 0.005  # [m/s]
+# A step that leaves the part's edge, by the detailed image, more than this above the slot's
+# opening cannot touch anything: it moves unbraked, and a free state after it needs no press
+# (nothing can push back yet). The image's depth is within 0.11 mm of the truth
+# (skills.nodes.poses.DEPTH_ERROR); the arm stops a 20 mm/s step within 0.2 mm of its set-point.
+FREE_GAP = 0.001  # [m]
 TARE_TICKS = 5  # ticks of the free-space wrench averaged into its bias (0.1 s at 50 Hz)
 TARE_MAX_FORCE = 15.0  # [N] a free-space bias beyond this is a fault, not model error
 # A part blocked this many times at one depth inside the slot is stopped by something there
@@ -59,6 +64,7 @@ STUCK_MIN_DEPTH = 0.0005  # [m] past the opening: in the slot, not on its edge
 # answer does not work for the part as it sits now: the next step takes its best action not
 # yet tried there. One unchanged step is not enough (joint friction can stall a step).
 STALL_STEPS = 2
+FREE = (0, 0, 0, 0, 0, 0)  # the contact state with nothing over its threshold
 
 
 class Phase(enum.Enum):
@@ -81,7 +87,9 @@ class Unclear(enum.Enum):
 class ResidualRLFineInsert(SkillNode):
     """Insert from the detailed view with the weighted visual-residual Q-learning policy."""
 
+    ACTIVITY = "step"
     NEEDS = ("robot", "cell", "rng", "teach", "policy")
+    _free_step = False  # the last step was planned clear of everything (FREE_GAP)
     LIMITS = {
         "alpha": (0.0, 1.0),
         "alpha_far": (0.0, 1.0),
@@ -128,6 +136,7 @@ class ResidualRLFineInsert(SkillNode):
         self._blocked = False  # the last step or press ended pushed back along the insertion axis
         self._checks: list[float | None] = []  # each check's depth if blocked, else None
         self._goal = None
+        self._free_step = False
         self._pending = None  # (state, action) waiting for its reward
         self._stall: list[tuple] = []  # the states the last steps started from
         self._tried: set[int] = set()  # actions taken while the state has not changed
@@ -199,6 +208,8 @@ class ResidualRLFineInsert(SkillNode):
             if self._phase is Phase.MOVE:
                 return self._after_move()
             return self._after_press()
+        if not self.hand_still():
+            return running(self, f"step {self._steps}: waiting for the hand to be still")
         return self._sense_and_move()
 
     def _tare_step(self) -> Status:
@@ -208,9 +219,11 @@ class ResidualRLFineInsert(SkillNode):
         the pose; over the few millimetres of a fine insert it is constant, so it is measured
         once here, above the slot, and taken off every reading (as one tares a force sensor).
         """
+        if not self._tare and not self.hand_still():  # no inertial force in the bias
+            return running(self, "waiting for the hand to be still before the tare")
         self._tare.append(self.robot.state().wrench_ee)
         if len(self._tare) < TARE_TICKS:
-            return running(self, "measuring the wrench bias in free space")
+            return running(self, "measuring the wrench bias in free space", "tare")
         self._bias = np.mean(self._tare, axis=0)
         bias = float(np.linalg.norm(self._bias[:3]))
         if bias > TARE_MAX_FORCE:
@@ -221,7 +234,7 @@ class ResidualRLFineInsert(SkillNode):
                 "load in the hand (part.mass) and the robot's torque sensors"
             )
         self._phase = Phase.SENSE
-        return self._sense_and_move()
+        return self._sense_and_move()  # still: the tare's ticks were
 
     def _sense_and_move(self) -> Status:
         rl = self.cell.rl
@@ -242,14 +255,23 @@ class ResidualRLFineInsert(SkillNode):
         norm = np.linalg.norm(u[:3])
         if norm > MAX_STEP:
             u[:3] *= MAX_STEP / norm
-        self.robot.move_to(self._next_setpoint(u), STEP_SPEED, contact_speed=CONTACT_SPEED)
+        goal = self._next_setpoint(u)
+        self._free_step = self._state == FREE and self._gap(goal) > FREE_GAP
+        brake = 0.0 if self._free_step else CONTACT_SPEED
+        self.robot.move_to(goal, STEP_SPEED, contact_speed=brake, gentle=False)
         self._phase = Phase.MOVE
         self._steps += 1
         return running(
             self,
             f"step {self._steps}: state {self._state}, action {NAMES[action]}, "
             f"s_xy {np.linalg.norm(s_v[:2]) * 1000:.2f} mm",
+            "step",
         )
+
+    def _gap(self, pose: np.ndarray) -> float:
+        """How far the part's edge at the tool-point pose is above the opening, by the
+        detailed image's seated pose [m] (negative: in the slot)."""
+        return -inserted_depth(self.cell, self._T_seated, pose)
 
     def _stalled(self) -> frozenset:
         """The actions to pass over: those taken since the state last changed, once it has
@@ -329,13 +351,15 @@ class ResidualRLFineInsert(SkillNode):
         self._blocked = self._state[2] < 0  # the board pushes back along the insertion axis
         if belief(self._state):
             return self._check()
+        if self._free_step and self._state == FREE:  # still clear of everything: no press
+            return self._check()
         if self.param("unclear") == "random":  # no press: a random state for an unclear one
             self._state = tuple(int(s) for s in self.rng.integers(-1, 2, 6))
             return self._check()
         p = self.cell.press
         self.robot.press(p.force, p.max_travel, p.duration)
         self._phase = Phase.PRESS
-        return running(self, f"step {self._steps}: investigative press")
+        return running(self, f"step {self._steps}: investigative press", "press")
 
     def _after_press(self) -> Status:
         self._presses += 1

@@ -14,6 +14,7 @@ class Retreat(SkillNode):
     """Move back by ``distance`` along the EE's -z (out of the slot)."""
 
     MOTION = True
+    ACTIVITY = "move"
     LIMITS = {"distance": (1e-4, 0.1), "speed": (1e-4, 0.25), "timeout": (0.01, 600.0)}
     INPUT_PORTS = {
         "distance": number("how far to back off [m]", 0.01),

@@ -121,6 +121,7 @@ def approach(assembly: Assembly, slot: str) -> float:
 class SlotNode(SkillNode):
     """Base of the nodes that need an assembly (abstract: no ports, not registered)."""
 
+    ACTIVITY = "handling"  # picking from the tray, releasing in the slot
     NEEDS = ("robot", "cell")
 
     def setup(self, **kwargs) -> None:

@@ -22,6 +22,7 @@ DROP = 0.001  # [m] travel past the first contact that means the edge found the 
 class SpiralSearch(SkillNode):
     """Touch down, spiral under a constant force until the part drops, then push to seat."""
 
+    ACTIVITY = "search"
     NEEDS = ("robot", "cell", "teach")
     LIMITS = {
         "force": (0.1, 60.0),

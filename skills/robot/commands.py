@@ -19,6 +19,8 @@ import numpy as np
 
 from skills.control import fr3, limits
 from skills.control.impedance import damping_from_stiffness
+from skills.control.joint_speed import within_joint_speeds
+from skills.control.model import ArmModel
 from skills.control.servo import (
     EVENT_REASONS,
     HOLD,
@@ -136,6 +138,8 @@ class ImpedanceCommands:
         speed: float | None = None,
         start=None,
         contact_speed: float = 0.0,
+        free_space: bool = False,
+        gentle: bool = True,
     ) -> None:
         """Move the set-point to a pose along a jerk-limited straight line.
 
@@ -143,6 +147,10 @@ class ImpedanceCommands:
             pose_ee_in_base: goal pose, 4x4.
             speed: translational speed limit [m/s], at most the cell's; rotation speed,
                 acceleration and jerk limits are scaled alike, so a slow move is also gentle.
+            free_space: plan with the cell's free-space limits (``controller.free_space``):
+                a move where nothing is near and the camera is not capturing.
+            gentle: scale the acceleration and jerk limits with ``speed`` (False: only the
+                speed is lower; a short step then is not slower than its speed makes it).
             start: where the line starts (default: the current set-point).
             contact_speed: the tool point moves no faster than this [m/s] (0: no cap) until
                 the next command; past it a stiff damper brakes it. A move in contact uses it:
@@ -167,17 +175,23 @@ class ImpedanceCommands:
                     f"low {list(box.low)}, high {list(box.high)}; not moved",
                 )
             return
-        ctrl = self.cell.controller
-        lin, ang = ctrl.max_velocity
+        (lin, ang), acc, jerk = self.cell.controller.limits(free_space)
         scale = 1.0 if speed is None else min(1.0, speed / lin)
         s = self._loop
         if start is None:
             with self._guard():
                 start = s.T_sp.copy()
-        acc, jerk = np.array(ctrl.max_acceleration) * scale, np.array(ctrl.max_jerk) * scale
-        trajectory = CartesianTrajectory(
-            start, pose_ee_in_base, (lin * scale, ang * scale), acc, jerk
-        )
+        gentleness = scale if gentle else 1.0
+        acc, jerk = np.array(acc) * gentleness, np.array(jerk) * gentleness
+        velocity = (lin * scale, ang * scale)
+        if free_space:  # at the free-space limits a joint may be the one that limits the move
+            with self._guard():
+                q = self._loop.q.copy()
+            trajectory = within_joint_speeds(
+                start, pose_ee_in_base, (velocity, acc, jerk), q, self._kinematics()
+            )
+        else:
+            trajectory = CartesianTrajectory(start, pose_ee_in_base, velocity, acc, jerk)
         with self._guard():
             self._start("move")
             s.T_sp[:] = start
@@ -189,6 +203,12 @@ class ImpedanceCommands:
             s.command[Slot.CONTACT_SPEED] = contact_speed
             self._set_limit_baseline()
             s.ints[Int.MODE] = MOVE
+
+    def _kinematics(self) -> ArmModel:
+        """The arm's kinematics from published data (a move's joint speeds), made once."""
+        if getattr(self, "_arm_kinematics", None) is None:
+            self._arm_kinematics = ArmModel()
+        return self._arm_kinematics
 
     def move_relative(self, delta_ee: np.ndarray, speed: float | None = None) -> None:
         """Move by ``delta_ee`` = (translation [m], rotation vector [rad]) in the EE frame.
@@ -360,3 +380,11 @@ class ImpedanceCommands:
     def motion(self) -> MotionResult:
         """Return the status of the last command."""
         return self._result
+
+    def still_for(self) -> float:
+        """Return how long the hand has been still [s] (0 while it moves): its measured
+        speed under ``skills.control.servo.STILL_SPEED`` and ``STILL_RATE`` at every tick of
+        the 1 kHz loop."""
+        with self._guard():
+            since = float(self._loop.command[Slot.STILL_SINCE])
+        return 0.0 if since < 0 else max(0.0, self._now() - since)

@@ -87,11 +87,18 @@ class Robot(Protocol):
         ...
 
     def move_to(
-        self, pose_ee_in_base: np.ndarray, speed: float | None = None, contact_speed: float = 0.0
+        self,
+        pose_ee_in_base: np.ndarray,
+        speed: float | None = None,
+        contact_speed: float = 0.0,
+        free_space: bool = False,
+        gentle: bool = True,
     ) -> None:
         """Move the set-point to a pose along a jerk-limited line, at most ``speed`` [m/s];
         with ``contact_speed`` [m/s] the tool point is braked past that speed (a move in
-        contact), until the next command."""
+        contact), until the next command; ``free_space`` plans it with the cell's free-space
+        limits (nothing near, the camera not capturing); ``gentle`` scales the acceleration
+        and jerk limits with the speed too."""
         ...
 
     def move_relative(self, delta_ee: np.ndarray, speed: float | None = None) -> None:
@@ -134,6 +141,11 @@ class Robot(Protocol):
 
     def motion(self) -> MotionResult:
         """Return the status of the last command."""
+        ...
+
+    def still_for(self) -> float:
+        """Return how long the hand has been still [s], 0 while it moves (a camera's frame
+        is sharp only once it has been still for an exposure and a frame's latency)."""
         ...
 
     def grasp(

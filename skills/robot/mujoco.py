@@ -33,6 +33,7 @@ from skills.transforms import make_transform
 from skills.vision.frames import RGBDFrame
 
 NOISE_BLOCK = 1000  # ticks of sensor noise drawn at once
+FRAME_PERIOD = 1 / 30  # [s] the camera's (the D435's colour stream at 30 fps)
 _MJ_STEP = loop.mj_step_function()
 
 
@@ -44,6 +45,8 @@ class Truth:
     inserted_depth: float  # [m] part edge below the slot opening, along the slot axis
     lateral_error: np.ndarray  # [m] part edge centre from the slot axis, slot x and y
     max_contact_force: float  # [N] peak net contact force of the board on the part since reset
+    time_over_budget: float  # [s] with that force over mujoco_loop.FORCE_BUDGET, since reset
+    longest_over_budget: float  # [s] the longest stretch of it
     in_slot: bool  # the edge is between the slot's walls and ends (not beside the slot)
     grasp_offset: np.ndarray  # [m] the part in the hand, off its taught grasp, EE frame
 
@@ -179,7 +182,8 @@ class MujocoRobot(ImpedanceCommands):
         s.ints[servo.Int.MODE] = servo.HOLD
         s.ints[servo.Int.EVENT] = servo.NO_EVENT
         s.ints[servo.Int.HAS_PREVIOUS_M] = 0
-        s.peak_force[0] = 0.0
+        s.contact_truth[:] = 0.0
+        s.command[servo.Slot.STILL_SINCE] = d.time  # at rest
         s.wrench[:] = 0.0  # no estimate yet (never the last trial's)
         p = self._params
         servo.update_model(p.chain, p.law.dt, s, self.data.qpos[:7].copy(), np.zeros(7))
@@ -248,7 +252,9 @@ class MujocoRobot(ImpedanceCommands):
         )
 
     def capture(self) -> RGBDFrame:
-        """Render the wrist camera (colour and noisy depth) at the current state."""
+        """Wait for the camera's next frame (a frame period of robot time, as a real camera's
+        ``wait_for_frames`` does), then render it (colour and noisy depth)."""
+        self.advance(FRAME_PERIOD)
         return self.camera.capture(self._loop.terms.T.copy(), self.data.time)
 
     def truth(self) -> Truth:
@@ -277,7 +283,9 @@ class MujocoRobot(ImpedanceCommands):
             np.concatenate([R.T @ force, R.T @ torque]),
             float(-local[2]),
             local[:2].copy(),
-            float(self._loop.peak_force[0]),
+            float(self._loop.contact_truth[loop.PEAK]),
+            float(self._loop.contact_truth[loop.OVER_TIME]),
+            float(self._loop.contact_truth[loop.OVER_LONGEST]),
             bool(inside),
             self._grasp_offset(),
         )

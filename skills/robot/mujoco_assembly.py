@@ -16,6 +16,7 @@ import numpy as np
 
 from skills.assembly import Assembly
 from skills.errors import RobotError
+from skills.robot import mujoco_loop as loop
 from skills.robot.interface import GRASP_EPSILON, GripperState, MotionStatus
 from skills.robot.mujoco import MujocoRobot, Truth
 from skills.sim import scene, uncertainty
@@ -85,7 +86,8 @@ class AssemblyRobot(MujocoRobot):
         adr = int(self.model.sensor(f"{self.PART}_board_contact").adr[0])
         self._params = self._params._replace(contact_adr=adr)
         self._run_args = (*self._run_args[:7], self._params, self._loop)
-        self._loop.peak_force[0] = 0.0
+        self._loop.contact_truth[loop.PEAK] = 0.0  # the time over the budget is the trial's
+        self._loop.contact_truth[loop.OVER_NOW] = 0.0
 
     def place_parts(self, rng: np.random.Generator | None) -> dict[str, tuple[float, float]]:
         """Stand every part in its pocket, drawn within the pocket's play (``rng`` None:
@@ -263,7 +265,9 @@ class AssemblyRobot(MujocoRobot):
         empty: no part, no contact, no depth)."""
         if self.active in self.empty:
             zero = np.zeros(3)
-            return Truth(np.zeros(6), 0.0, np.zeros(2), 0.0, False, zero)
+            record = self._loop.contact_truth
+            over, longest = float(record[loop.OVER_TIME]), float(record[loop.OVER_LONGEST])
+            return Truth(np.zeros(6), 0.0, np.zeros(2), 0.0, over, longest, False, zero)
         return super().truth()
 
     def part_pose(self, slot: str) -> np.ndarray:

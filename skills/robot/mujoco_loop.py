@@ -5,8 +5,8 @@
 noise and offset), computes the controller's model terms (:mod:`skills.control.chain`) and the
 momentum observer, calls the servo law both arms run (:func:`skills.control.servo.command`),
 writes the motor torques and calls MuJoCo's own ``mj_step`` (through ctypes, on the very model
-and data of the Python bindings). It also keeps the peak of the true contact force, for
-scoring only.
+and data of the Python bindings). It also keeps the true contact force's peak and the time
+it spends over FORCE_BUDGET, for scoring only.
 """
 
 from __future__ import annotations
@@ -25,6 +25,10 @@ from skills.control.chain import Chain
 from skills.control.wrench import observer_update, wrench_from_torques
 
 SPIKE_TIME = 0.005  # [s] an injected wrench spike's length (one each second)
+# The true contact force's record (servo State.contact_truth): its peak, the time over
+# FORCE_BUDGET, the stretch over it that is running and the longest stretch.
+PEAK, OVER_TIME, OVER_NOW, OVER_LONGEST = 0, 1, 2, 3
+FORCE_BUDGET = 20.0  # [N] a contact force held over this for long wears a connector
 
 
 def mj_step_function():
@@ -115,9 +119,17 @@ def run(step, model_ptr, data_ptr, qpos, qvel, ctrl, sensordata, params, state, 
         ctrl[:7] = tau
         step(model_ptr, data_ptr)
         a = params.contact_adr
+        f = 0.0
         if sensordata[a] > 0:
             f = np.sqrt(sensordata[a + 1] ** 2 + sensordata[a + 2] ** 2 + sensordata[a + 3] ** 2)
-            state.peak_force[0] = max(state.peak_force[0], f)
+        record = state.contact_truth
+        record[PEAK] = max(record[PEAK], f)
+        if f > FORCE_BUDGET:
+            record[OVER_TIME] += dt
+            record[OVER_NOW] += dt
+            record[OVER_LONGEST] = max(record[OVER_LONGEST], record[OVER_NOW])
+        else:
+            record[OVER_NOW] = 0.0
 
 
 compiled.refresh("mujoco_loop", [*servo.law_modules(), sys.modules[__name__]])

@@ -220,6 +220,7 @@ def _tree(cell, args) -> int:
         f"{result.sim_s:.1f} s simulated in {result.wall_s:.1f} s"
     )
     print(f"tree: {result.message}")
+    print(f"cycle {result.cycle_s:.2f} s of robot time: " + _phase_line(result.phases))
     if result.fault:
         print(f"stopped by: {result.fault}")
     print(f"policy: {result.policy}")
@@ -234,6 +235,12 @@ def _tree(cell, args) -> int:
             "sim_s",
             "wall_s",
             "max_contact_force_n",
+            "cycle_s",
+            "time_over_20n_s",
+            "longest_over_20n_s",
+            "path_m",
+            "jerk",
+            "phases",
             "run_dir",
             "message",
             "policy",
@@ -241,6 +248,12 @@ def _tree(cell, args) -> int:
         )
         print(json.dumps({k: getattr(result, k) for k in keys}))
     return outcome_code(result.success, result.fault)
+
+
+def _phase_line(phases: dict) -> str:
+    """The run's robot time by phase, largest first (skills.apps.metrics.PHASES)."""
+    ranked = sorted(phases.items(), key=lambda kv: -kv[1])
+    return ", ".join(f"{name} {seconds:.2f}" for name, seconds in ranked)
 
 
 ASSEMBLY_FAULTS = ("empty_pocket", "dropped_part")

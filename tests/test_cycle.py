@@ -1,0 +1,266 @@
+"""Cycle time and what an integrator measures: the phase timeline, the hand still before a
+frame or a tare, free-space moves within the joints' speeds, the time over 20 N, the metrics in
+a study's rows and a run's summary."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import py_trees
+import pytest
+from py_trees.common import Status
+
+from skills.apps import studies
+from skills.apps.metrics import RunMeter, mean_jerk, wilson
+from skills.control import fr3
+from skills.control.joint_speed import JOINT_SPEED_SHARE, peak_joint_speed, within_joint_speeds
+from skills.control.model import ArmModel
+from skills.control.trajectory import CartesianTrajectory
+from skills.nodes.base import STILL_TIME
+from skills.nodes.pbvs_rough_locate import PBVSRoughLocate
+from skills.nodes.residual_rl_fine_insert import CONTACT_SPEED, Phase, ResidualRLFineInsert
+from skills.rl.qtable import choose_policy
+from skills.robot.mujoco import MujocoRobot, taught_robot
+from skills.robot.mujoco_loop import FORCE_BUDGET
+from skills.teach_data import load_teach
+from skills.transforms import pose_matrix
+
+from .test_nodes import make
+
+
+def test_the_wilson_interval_is_the_score_interval_and_stays_inside_0_1():
+    assert wilson(100, 100) == [0.963, 1.0]  # not empty at 100/100, as the normal one is
+    assert wilson(50, 100) == [0.4038, 0.5962]
+    assert wilson(0, 10) == [0.0, 0.2775]
+    assert wilson(0, 0) == [0.0, 1.0]
+
+
+def test_the_jerk_of_a_cubic_path_is_its_third_derivative():
+    t = np.arange(0, 1, 0.02)
+    p = np.stack([t**3, 2 * t**3, np.zeros_like(t)], axis=1)  # jerk (6, 12, 0)
+    assert mean_jerk(t, p) == pytest.approx(np.hypot(6, 12), rel=1e-6)
+    assert mean_jerk(t[:3], p[:3]) == 0.0  # too few samples to say
+
+
+class _Stage(py_trees.behaviour.Behaviour):
+    """A leaf that runs through (activity, ticks) stages."""
+
+    def __init__(self, stages):
+        super().__init__("worker")
+        self.stages = [a for a, n in stages for _ in range(n)]
+        self.activity = self.stages[0]
+
+    def update(self):
+        if not self.stages:
+            return Status.SUCCESS
+        self.activity = self.stages.pop(0)
+        return Status.RUNNING
+
+
+def test_the_meter_gives_each_stretch_to_the_phase_its_node_was_in_and_captures_to_the_camera():
+    root = _Stage([("move", 3), ("settle", 2), ("servo", 1)])
+    meter, t = RunMeter(10.0), 10.0
+    for k in range(7):
+        before = t
+        root.tick_once()
+        if k == 4:  # a capture inside the tick: 0.033 s of robot time pass in it
+            t += 0.033
+        meter.tick(root, before, t, np.array([0.01 * k, 0.0, 0.0]))
+        t += 0.02
+    meter.finish(t)
+    phases = meter.phase_seconds()
+    assert phases == {"move": 0.06, "settle": 0.04, "camera": 0.033, "servo": 0.02}
+    assert meter.timeline[0] == ["worker", "move", 0.0, 0.06]
+    assert sum(phases.values()) == pytest.approx(t - 10.0 - 0.02)  # to the last tick's end
+    assert meter.path_m() == pytest.approx(0.06)
+
+
+@pytest.mark.sim
+def test_the_hand_counts_as_still_only_once_it_has_stopped(ram_cell, ram_model):
+    with MujocoRobot(ram_cell, np.random.default_rng(0), model=ram_model) as robot:
+        robot.advance(0.2)
+        assert robot.still_for() == pytest.approx(0.2, abs=0.002)  # at rest since the reset
+        goal = robot.state().pose_ee_in_base @ pose_matrix((0.0, 0.05, 0.0))
+        robot.move_to(goal, free_space=True)
+        robot.advance(0.1)
+        assert robot.still_for() == 0.0  # moving
+        for _ in range(100):
+            robot.advance(0.02)
+            if robot.still_for() >= STILL_TIME:
+                break
+        speed = np.linalg.norm(robot.state().twist_ee_in_base[:3])
+        assert robot.still_for() >= STILL_TIME and speed < 0.002
+
+
+@pytest.mark.sim
+def test_the_rough_locate_takes_no_frame_while_the_hand_moves(ram_cell, ram_model):
+    teach = load_teach(ram_cell)
+    with MujocoRobot(ram_cell, np.random.default_rng(0), model=ram_model) as robot:
+        robot.reset_to_pose(teach.T_global @ pose_matrix((0.0, -0.05, 0.0)))
+        frames = []
+        capture = robot.capture
+        robot.capture = lambda: frames.append(1) or capture()
+        robot.move_to(teach.T_global, free_space=True)
+        robot.advance(0.05)
+        node = make(PBVSRoughLocate)
+        node.setup(robot=robot, cell=ram_cell, rng=np.random.default_rng(0), teach=teach)
+        node.tick_once()
+        assert node.status is Status.RUNNING and frames == []
+        assert "still" in node.feedback_message and node.activity == "settle"
+
+
+@pytest.mark.sim
+def test_a_capture_waits_for_the_cameras_next_frame(ram_cell, ram_model):
+    with MujocoRobot(ram_cell, np.random.default_rng(0), model=ram_model) as robot:
+        t0 = robot.state().time
+        robot.capture()
+        assert robot.state().time - t0 == pytest.approx(1 / 30, abs=0.001)  # a 30 fps frame
+
+
+def test_a_move_that_would_turn_a_joint_too_fast_is_slowed_to_its_limit(ssd_cell):
+    teach = load_teach(ssd_cell)
+    arm = ArmModel()
+    q = arm.inverse_kinematics(teach.T_global, np.array(ssd_cell.home_q))
+    fast = ((0.7, 2.5), (4.0, 25.0), (100.0, 12500.0))  # the arm's own rotation limits
+    allowed = JOINT_SPEED_SHARE * np.array(fr3.JOINT_SPEED_LIMITS)
+    line = CartesianTrajectory(teach.T_global, teach.T_detailed, *fast)
+    assert np.any(peak_joint_speed(line, q, arm) > allowed)  # the 75 deg turn to the socket
+    slowed = within_joint_speeds(teach.T_global, teach.T_detailed, fast, q, arm)
+    assert slowed.duration > line.duration
+    assert np.all(peak_joint_speed(slowed, q, arm) <= allowed * 1.01)
+    assert np.allclose(slowed.T_goal, teach.T_detailed)  # the same line, slower
+    gentle = ssd_cell.controller.limits(free_space=False)
+    kept = within_joint_speeds(teach.T_global, teach.T_detailed, gentle, q, arm)
+    assert kept.duration == CartesianTrajectory(teach.T_global, teach.T_detailed, *gentle).duration
+
+
+@pytest.mark.sim
+def test_the_true_contact_force_over_20_n_is_timed_and_its_longest_stretch_kept(
+    ram_cell, ram_model
+):
+    teach = load_teach(ram_cell)
+    with MujocoRobot(ram_cell, np.random.default_rng(0), model=ram_model) as robot:
+        robot.reset_to_pose(teach.T_detailed @ pose_matrix((0.0, 0.0, 0.004)))  # 1 mm over
+        robot.press(40.0, 0.02, 2.5)  # onto the wall top, or into the slot to its floor
+        robot.advance(2.6)
+        truth = robot.truth()
+        assert truth.max_contact_force > FORCE_BUDGET
+        assert 0.1 < truth.time_over_budget <= 2.6
+        assert 0 < truth.longest_over_budget <= truth.time_over_budget + 1e-9
+        robot.reset(np.array(ram_cell.home_q))
+        assert robot.truth().time_over_budget == 0.0 == robot.truth().longest_over_budget
+
+
+@pytest.mark.sim
+def test_a_step_clear_of_everything_runs_unbraked_and_needs_no_press(ram_cell):
+    teach = load_teach(ram_cell)
+    rng = np.random.default_rng(3)
+    robot = taught_robot(ram_cell, teach.robot_seed, rng)
+    robot.reset_to_pose(teach.T_detailed)  # the edge 5 mm over the opening
+    moves = []
+    move_to = robot.move_to
+    robot.move_to = lambda *a, **k: moves.append(k) or move_to(*a, **k)
+    py_trees.blackboard.Blackboard.clear()
+    node = make(ResidualRLFineInsert)
+    setup = {"robot": robot, "cell": ram_cell, "rng": rng, "teach": teach}
+    node.setup(**setup, policy=choose_policy(ram_cell, None))
+    for _ in range(200):
+        node.tick_once()
+        if len(moves) == 2 or node.status is not Status.RUNNING:
+            break
+        robot.advance(0.02)
+    assert moves[0]["contact_speed"] == 0.0  # step 1: 2-3 mm down, clear of the opening
+    assert node._presses == 0  # nothing touched yet: no press after it
+    assert moves[1]["contact_speed"] == CONTACT_SPEED  # step 2 ends near it: braked
+    assert node._phase in (Phase.MOVE, Phase.PRESS)
+
+
+def test_a_study_row_carries_the_integrators_metrics():
+    def trial(ok, cycle, longest):
+        return studies.Trial(
+            "full",
+            "fixed",
+            0,
+            "0",
+            ok,
+            ok,
+            3,
+            2,
+            cycle,
+            30.0,
+            longest,
+            longest,
+            0.7,
+            8.0,
+            "move=2.000 press=1.000",
+            "0 0 0",
+            "",
+        )
+
+    trials = [trial(True, 6.0 + k / 10, 0.2) for k in range(19)] + [trial(False, 20.0, 1.5)]
+    (row,) = studies.summarise(trials, 60.0)
+    assert row["success"] == 19 and row["success_ci95"] == wilson(19, 20)
+    assert row["cycle_s_mean"] == pytest.approx(np.mean([t.cycle_s for t in trials]), abs=0.01)
+    assert row["cycle_s_p95"] == pytest.approx(np.percentile([t.cycle_s for t in trials], 95))
+    assert row["over_20n_1s"] == 1  # one trial held over 20 N for more than a second
+    assert row["path_m_mean"] == 0.7 and row["jerk_mean"] == 8.0
+    assert row["phase_s_mean"] == {"move": 2.0, "press": 1.0}
+    table = studies.markdown("comparison", [row])
+    assert "| 95 % CI |" in table and "| full | fixed | 19/20 | 76.4-99.1 % |" in table
+    assert "| row | board | move | press |" in table  # where the time goes
+
+
+@pytest.mark.sim
+def test_a_runs_summary_and_log_carry_the_cycle_and_its_timeline(ram_cell, tmp_path):
+    from skills import resources
+    from skills.apps.insertion import run_insertion
+    from skills.apps.plots import read_log
+
+    result = run_insertion(ram_cell, resources.tree("insert"), 3, tmp_path)
+    assert result.success and result.cycle_s == result.sim_s
+    assert result.path_m > 0.3 and result.jerk > 0 and result.time_over_20n_s >= 0
+    summary = json.loads((tmp_path / result.run_dir / "summary.json").read_text())
+    assert {"cycle_s", "time_over_20n_s", "path_m", "jerk", "phases"} <= summary.keys()
+    log = read_log(tmp_path / result.run_dir / "log.jsonl")
+    timeline = next(r for r in log if "timeline" in r)
+    assert sum(t1 - t0 for _, _, t0, t1 in timeline["timeline"]) == pytest.approx(
+        result.cycle_s, abs=0.03
+    )
+    assert {"move", "settle", "camera", "step", "press"} <= set(timeline["phases"])
+    assert {r["phase"] for r in log if "phase" in r} >= {"move", "approach", "tare"}
+    assert "result" in log[-1]  # the last line still says how the run ended
+
+
+def test_an_assembly_moves_a_part_held_by_friction_at_the_near_board_limits():
+    from pathlib import Path
+
+    from skills.assembly import load_assembly
+
+    root = Path(__file__).resolve().parents[1]
+    assembly = load_assembly(root / "cells" / "assembly.yaml")
+    for cell in assembly.cells.values():
+        assert cell.controller.free_space is None
+        assert cell.controller.limits(free_space=True) == cell.controller.limits()
+    part = dataclasses.replace(assembly.robot_cell.controller, free_space=None)
+    assert part.limits(free_space=True)[0] == assembly.robot_cell.controller.max_velocity
+
+
+@pytest.mark.sim
+def test_an_assembly_study_row_carries_the_metrics_too():
+    from pathlib import Path
+
+    from skills.apps import assembly_study
+    from skills.assembly import load_assembly
+
+    assembly = load_assembly(Path(__file__).resolve().parents[1] / "cells" / "assembly.yaml")
+    rows, _ = assembly_study.run_assembly_study(assembly, 1, 0, 1)
+    assert {"over_20n_s", "longest_over_20n_s", "path_m", "jerk", "phases"} <= rows[0].keys()
+    summary = assembly_study.summarise(assembly, rows)
+    whole = summary[-1]
+    assert whole["success_ci95"] == wilson(whole["success"], 1)
+    assert whole["cycle_s_mean"] == whole["cycle_s_p95"] == rows[0]["sim_s"]
+    assert {"handling", "move", "step"} <= whole["phase_s_mean"].keys()
+    table = assembly_study.markdown(summary)
+    assert "| 95 % CI |" in table and "Where the robot time goes" in table
