@@ -76,8 +76,8 @@ controller:
   free_space:             # moves where nothing is near and the camera is not capturing
     # Within the arm's Cartesian limits (libfranka: 1.7 m/s, 13 m/s^2, 6500 m/s^3; rotation
     # 2.5 rad/s, 25 rad/s^2, 12500 rad/s^3). Each move is slowed further where a joint would
-    # pass half its speed limit (skills/control/joint_speed.py). At 0.7 m/s the move from home
-    # to the global view turns joint 4 at 2.06 rad/s (its limit 2.62), at 1.0 m/s at 2.73.
+    # pass half its speed limit (skills/control/joint_speed.py). Before that slowing existed, a
+    # RAM run at 1.0 m/s turned joint 4 at 2.73 rad/s (its limit 2.62), one at 0.7 m/s at 2.06.
     # 4 m/s^2 lets the impedance (3000 N/m) lag its set-point by 22 mm at most, in free space.
     max_velocity: [0.7, 2.0]
     max_acceleration: [4.0, 10.0]

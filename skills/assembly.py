@@ -21,7 +21,16 @@ from pathlib import Path
 
 import numpy as np
 
-from skills.cell import Board, Cell, FreeSpace, Pose, Randomisation, Vec3, load_cell
+from skills.cell import (
+    Board,
+    Cell,
+    FreeSpace,
+    Pose,
+    Randomisation,
+    Vec3,
+    check_trajectory_limits,
+    load_cell,
+)
 from skills.config import Source, parse, spec
 from skills.errors import ConfigError
 from skills.transforms import inverse, pose_matrix
@@ -40,8 +49,7 @@ class AssemblyBoard:
         default=None,
     )
     texture: str | None = spec(
-        "PNG image of the board surface, relative to the assembly file; the simulator "
-        "requires it",
+        "PNG image of the board surface, relative to the assembly file; the simulator requires it",
         default=None,
     )
     randomisation: Randomisation = spec(
@@ -320,7 +328,16 @@ def load_assembly(path: str | Path) -> Assembly:
                         "one arm, one camera: the part cells of an assembly must agree on it",
                     )
         slot_cell = _slot_cell(cell, entry, spec_.board, folder)
-        held = dataclasses.replace(slot_cell.controller, free_space=spec_.free_space)
-        cells[entry.name] = dataclasses.replace(slot_cell, controller=held)
+        controller = dataclasses.replace(slot_cell.controller, free_space=spec_.free_space)
+        cells[entry.name] = dataclasses.replace(slot_cell, controller=controller)
         slot_pockets[entry.name] = pocket
+    if spec_.free_space is not None:
+        check_trajectory_limits(spec_.free_space, "free_space", src)
+        top, speed = spec_.free_space.max_velocity[0], first.safety.max_speed
+        if top >= speed:
+            raise src.error(
+                "free_space.max_velocity",
+                f"must be under the part cells' safety.max_speed ({speed} m/s), or every fast "
+                f"move stops, got {top}",
+            )
     return Assembly(spec_, str(path), cells, slot_pockets, src)

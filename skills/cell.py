@@ -960,24 +960,14 @@ def _check_relations(cell: Cell, src) -> None:
             raise src.error(
                 f"camera.{name}", f"must be inside the image (< {limit} px), got {value}"
             )
-    free = cell.controller.free_space
     lo, hi = cell.rl.initial_error
     if not 0 <= lo <= hi:
         raise src.error(
             "rl.initial_error", f"must be 0 <= min <= max, got {list(cell.rl.initial_error)}"
         )
-    for name in ("max_velocity", "max_acceleration", "max_jerk"):
-        for key, limits in (("controller", cell.controller), ("controller.free_space", free)):
-            values = getattr(limits, name) if limits is not None else (1.0, 1.0)
-            if min(values) <= 0:
-                raise src.error(f"{key}.{name}", f"must be > 0, got {list(values)}")
-            arm = fr3.CARTESIAN_LIMITS[name]
-            if any(v > a for v, a in zip(values, arm, strict=True)):
-                raise src.error(
-                    f"{key}.{name}",
-                    f"must be within the arm's Cartesian limits {list(arm)} (translation, "
-                    f"rotation; libfranka's), got {list(values)}",
-                )
+    check_trajectory_limits(cell.controller, "controller", src)
+    if cell.controller.free_space is not None:
+        check_trajectory_limits(cell.controller.free_space, "controller.free_space", src)
     if min(cell.board.size) <= 0:
         raise src.error("board.size", f"must be > 0 m each, got {list(cell.board.size)}")
 
@@ -1112,16 +1102,39 @@ def _check_workspace(cell: Cell, src) -> None:
                 )
 
 
-def _check_reflexes(cell: Cell, src) -> None:
-    """The speed limit above the planned speed; the reflexes above the loop's limits, in order."""
-    planned = cell.controller.limits(free_space=True)[0][0]
-    if cell.safety.max_speed <= planned:
-        key = "free_space.max_velocity" if cell.controller.free_space else "max_velocity"
+def check_trajectory_limits(limits, key: str, src) -> None:
+    """Refuse trajectory limits (``max_velocity``, ``max_acceleration``, ``max_jerk``: each
+    translation and rotation) that are not positive or pass the arm's Cartesian limits."""
+    for name in ("max_velocity", "max_acceleration", "max_jerk"):
+        values = getattr(limits, name)
+        if min(values) <= 0:
+            raise src.error(f"{key}.{name}", f"must be > 0, got {list(values)}")
+        arm = fr3.CARTESIAN_LIMITS[name]
+        if any(v > a for v, a in zip(values, arm, strict=True)):
+            raise src.error(
+                f"{key}.{name}",
+                f"must be within the arm's Cartesian limits {list(arm)} (translation, "
+                f"rotation; libfranka's), got {list(values)}",
+            )
+
+
+def check_speed_limit(controller: Controller, max_speed: float, src) -> None:
+    """Refuse a ``safety.max_speed`` at or under the fastest planned speed: the controller's
+    own, or its free-space one where that is faster."""
+    planned, key = controller.max_velocity[0], "controller.max_velocity"
+    free = controller.free_space
+    if free is not None and free.max_velocity[0] > planned:
+        planned, key = free.max_velocity[0], "controller.free_space.max_velocity"
+    if max_speed <= planned:
         raise src.error(
             "safety.max_speed",
-            f"must be above controller.{key} ({planned} m/s), or every fast move stops, "
-            f"got {cell.safety.max_speed}",
+            f"must be above {key} ({planned} m/s), or every fast move stops, got {max_speed}",
         )
+
+
+def _check_reflexes(cell: Cell, src) -> None:
+    """The speed limit above the planned speed; the reflexes above the loop's limits, in order."""
+    check_speed_limit(cell.controller, cell.safety.max_speed, src)
     franka = cell.franka
     reflex = min(franka.collision_force[:3])
     if reflex <= cell.safety.max_force:

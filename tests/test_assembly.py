@@ -85,6 +85,24 @@ def _mutated(tmp_path: Path, old: str, new: str) -> Path:
         ("end_play: 0.0010", "end_play: -0.001", "must be > 0"),
         ("force: 70.0", "force: 200.0", "must be <= 70"),
         ("fingertip: [0.08, 0.017]", "fingertip: [0.5, 0.017]", "gripper.fingertip must be"),
+        (
+            "gripper:",
+            "free_space:\n  max_velocity: [2.0, 2.0]\n  max_acceleration: [4.0, 10.0]\n"
+            "  max_jerk: [100.0, 250.0]\ngripper:",
+            "free_space.max_velocity must be within the arm's Cartesian limits [1.7, 2.5]",
+        ),
+        (
+            "gripper:",
+            "free_space:\n  max_velocity: [0.5, 2.0]\n  max_acceleration: [-1.0, 10.0]\n"
+            "  max_jerk: [100.0, 250.0]\ngripper:",
+            "free_space.max_acceleration must be > 0, got [-1.0, 10.0]",
+        ),
+        (
+            "gripper:",
+            "free_space:\n  max_velocity: [1.2, 2.0]\n  max_acceleration: [4.0, 10.0]\n"
+            "  max_jerk: [100.0, 250.0]\ngripper:",
+            "free_space.max_velocity must be under the part cells' safety.max_speed (1.0 m/s)",
+        ),
     ],
 )
 def test_a_bad_assembly_is_one_located_line(tmp_path, old, new, says):
@@ -93,6 +111,15 @@ def test_a_bad_assembly_is_one_located_line(tmp_path, old, new, says):
         load_assembly(path)
     assert re.match(rf"{re.escape(str(path))}:\d+: ", str(err.value)), err.value
     assert says in str(err.value)
+
+
+def test_an_assemblys_free_space_limits_reach_every_slot(tmp_path):
+    given = "free_space:\n  max_velocity: [0.3, 1.0]\n  max_acceleration: [2.0, 5.0]\n"
+    given += "  max_jerk: [50.0, 100.0]\ngripper:"
+    assembly = load_assembly(_mutated(tmp_path, "gripper:", given))
+    for cell in assembly.cells.values():
+        assert cell.controller.limits(free_space=True) == ((0.3, 1.0), (2.0, 5.0), (50.0, 100.0))
+        assert cell.controller.limits() == ((0.15, 0.6), (0.6, 2.0), (6.0, 20.0))  # near the board
 
 
 def test_part_cells_that_disagree_on_the_robot_are_refused(tmp_path):

@@ -414,6 +414,30 @@ VALUE_ERRORS = [
 ]
 
 
+FREE_SPACE_ERRORS = [
+    pytest.param(
+        "controller.free_space.max_velocity",
+        "[2.0, 2.0]",
+        ["controller.free_space.max_velocity must be within the arm's Cartesian limits "
+         "[1.7, 2.5]", "got [2.0, 2.0]"],
+        id="free-space-past-the-arm",
+    ),
+    pytest.param(
+        "controller.free_space.max_jerk",
+        "[0.0, 250.0]",
+        ["controller.free_space.max_jerk must be > 0, got [0.0, 250.0]"],
+        id="free-space-zero-jerk",
+    ),
+    pytest.param(
+        "controller.max_acceleration",
+        "[0.6, 30.0]",
+        ["controller.max_acceleration must be within the arm's Cartesian limits [13.0, 25.0]"],
+        id="near-board-past-the-arm",
+    ),
+]
+VALUE_ERRORS += FREE_SPACE_ERRORS
+
+
 @pytest.mark.parametrize(("key", "value", "fragments"), VALUE_ERRORS)
 def test_value_error(tmp_path: Path, key: str, value: str, fragments: list[str]) -> None:
     text, line = set_value(key, value)
@@ -667,6 +691,23 @@ RELATION_ERRORS = [
 def base() -> Cell:
     """The unmutated RAM cell, for limits that depend on other keys."""
     return load_cell(RAM)
+
+
+def test_the_speed_limit_is_above_the_fastest_planned_speed(tmp_path: Path) -> None:
+    # free-space moves slower than the near-board ones: the near-board speed is the fastest
+    text, _ = set_value("controller.free_space.max_velocity", "[0.1, 2.0]")
+    text, line = set_value("safety.max_speed", "0.12", text)
+    expect_error(
+        write_cell(tmp_path, text), line,
+        "safety.max_speed must be above controller.max_velocity (0.15 m/s)", "got 0.12",
+    )
+    # no free_space at all: the near-board speed, as before it existed
+    text, _ = drop_key("controller.free_space")
+    text, line = set_value("safety.max_speed", "0.1", text)
+    expect_error(
+        write_cell(tmp_path, text, "ram2.yaml"), line,
+        "safety.max_speed must be above controller.max_velocity (0.15 m/s)",
+    )
 
 
 @pytest.mark.parametrize(("key", "make_value", "fragments"), RELATION_ERRORS)

@@ -4,7 +4,6 @@ a study's rows and a run's summary."""
 
 from __future__ import annotations
 
-import dataclasses
 import json
 
 import numpy as np
@@ -20,7 +19,12 @@ from skills.control.model import ArmModel
 from skills.control.trajectory import CartesianTrajectory
 from skills.nodes.base import STILL_TIME
 from skills.nodes.pbvs_rough_locate import PBVSRoughLocate
-from skills.nodes.residual_rl_fine_insert import CONTACT_SPEED, Phase, ResidualRLFineInsert
+from skills.nodes.residual_rl_fine_insert import (
+    CONTACT_SPEED,
+    FREE_GAP,
+    Phase,
+    ResidualRLFineInsert,
+)
 from skills.rl.qtable import choose_policy
 from skills.robot.mujoco import MujocoRobot, taught_robot
 from skills.robot.mujoco_loop import FORCE_BUDGET
@@ -51,6 +55,7 @@ class _Stage(py_trees.behaviour.Behaviour):
         super().__init__("worker")
         self.stages = [a for a, n in stages for _ in range(n)]
         self.activity = self.stages[0]
+        self.capture_s = 0.0  # robot time its captures took (as SkillNode.capture_frame keeps)
 
     def update(self):
         if not self.stages:
@@ -65,16 +70,21 @@ def test_the_meter_gives_each_stretch_to_the_phase_its_node_was_in_and_captures_
     for k in range(7):
         before = t
         root.tick_once()
-        if k == 4:  # a capture inside the tick: 0.033 s of robot time pass in it
-            t += 0.033
-        meter.tick(root, before, t, np.array([0.01 * k, 0.0, 0.0]))
+        if k == 0:  # computing inside the first tick (a Franka's planning): the node's phase
+            t += 0.01
+        if k == 4:  # a capture inside the tick (0.033 s) and its fit (0.005 s)
+            root.capture_s += 0.033
+            t += 0.038
+        force = 25.0 if k in (2, 3) else 5.0  # over 20 N at two ticks
+        meter.tick(root, before, t, np.array([0.01 * k, 0.0, 0.0]), force)
         t += 0.02
     meter.finish(t)
     phases = meter.phase_seconds()
-    assert phases == {"move": 0.06, "settle": 0.04, "camera": 0.033, "servo": 0.02}
-    assert meter.timeline[0] == ["worker", "move", 0.0, 0.06]
+    assert phases == {"move": 0.07, "settle": 0.045, "camera": 0.033, "servo": 0.02}
+    assert meter.timeline[0] == ["worker", "move", 0.0, 0.07]
     assert sum(phases.values()) == pytest.approx(t - 10.0 - 0.02)  # to the last tick's end
     assert meter.path_m() == pytest.approx(0.06)
+    assert meter.over_s == pytest.approx(0.04) and meter.longest_over_s == pytest.approx(0.04)
 
 
 @pytest.mark.sim
@@ -154,7 +164,7 @@ def test_the_true_contact_force_over_20_n_is_timed_and_its_longest_stretch_kept(
 
 
 @pytest.mark.sim
-def test_a_step_clear_of_everything_runs_unbraked_and_needs_no_press(ram_cell):
+def test_a_step_clear_of_everything_goes_down_unbraked_and_the_press_takes_over(ram_cell):
     teach = load_teach(ram_cell)
     rng = np.random.default_rng(3)
     robot = taught_robot(ram_cell, teach.robot_seed, rng)
@@ -168,13 +178,21 @@ def test_a_step_clear_of_everything_runs_unbraked_and_needs_no_press(ram_cell):
     node.setup(**setup, policy=choose_policy(ram_cell, None))
     for _ in range(200):
         node.tick_once()
-        if len(moves) == 2 or node.status is not Status.RUNNING:
+        if node._phase is Phase.PRESS or node.status is not Status.RUNNING:
             break
         robot.advance(0.02)
-    assert moves[0]["contact_speed"] == 0.0  # step 1: 2-3 mm down, clear of the opening
-    assert node._presses == 0  # nothing touched yet: no press after it
-    assert moves[1]["contact_speed"] == CONTACT_SPEED  # step 2 ends near it: braked
-    assert node._phase in (Phase.MOVE, Phase.PRESS)
+    assert len(moves) == 1 and moves[0]["contact_speed"] == 0.0  # step 1: unbraked
+    depth = robot.truth().inserted_depth
+    assert -FREE_GAP - 0.0005 < depth < -FREE_GAP + 0.0005  # down to 1 mm over the opening
+    assert node._phase is Phase.PRESS  # nothing read yet: the press, as after any unclear step
+    for _ in range(400):  # the press ends on the board or in the slot
+        robot.advance(0.02)
+        node.tick_once()
+        if len(moves) == 2 or node.status is not Status.RUNNING:
+            break
+    assert node._presses == 1
+    if len(moves) == 2:  # not seated by the press: the next step starts at the opening, braked
+        assert moves[1]["contact_speed"] == CONTACT_SPEED
 
 
 def test_a_study_row_carries_the_integrators_metrics():
@@ -210,6 +228,13 @@ def test_a_study_row_carries_the_integrators_metrics():
     table = studies.markdown("comparison", [row])
     assert "| 95 % CI |" in table and "| full | fixed | 19/20 | 76.4-99.1 % |" in table
     assert "| row | board | move | press |" in table  # where the time goes
+    for block in table.split("\n\n"):  # each table's rows, its header's and its rule's cells
+        rows = [line for line in block.splitlines() if line.startswith("|")]
+        assert len({line.count("|") for line in rows}) <= 1, block
+    ablation = studies.markdown("ablation", [{**row, "name": "full"}])
+    for block in ablation.split("\n\n"):
+        rows = [line for line in block.splitlines() if line.startswith("|")]
+        assert len({line.count("|") for line in rows}) <= 1, block
 
 
 @pytest.mark.sim
@@ -240,11 +265,9 @@ def test_an_assembly_moves_a_part_held_by_friction_at_the_near_board_limits():
 
     root = Path(__file__).resolve().parents[1]
     assembly = load_assembly(root / "cells" / "assembly.yaml")
-    for cell in assembly.cells.values():
-        assert cell.controller.free_space is None
+    for slot, cell in assembly.cells.items():
+        assert cell.controller.free_space is None, slot  # the part cells give one
         assert cell.controller.limits(free_space=True) == cell.controller.limits()
-    part = dataclasses.replace(assembly.robot_cell.controller, free_space=None)
-    assert part.limits(free_space=True)[0] == assembly.robot_cell.controller.max_velocity
 
 
 @pytest.mark.sim
@@ -260,7 +283,7 @@ def test_an_assembly_study_row_carries_the_metrics_too():
     summary = assembly_study.summarise(assembly, rows)
     whole = summary[-1]
     assert whole["success_ci95"] == wilson(whole["success"], 1)
-    assert whole["cycle_s_mean"] == whole["cycle_s_p95"] == rows[0]["sim_s"]
+    assert whole["cycle_s_mean"] == whole["cycle_s_p95"] == round(rows[0]["sim_s"], 2)
     assert {"handling", "move", "step"} <= whole["phase_s_mean"].keys()
     table = assembly_study.markdown(summary)
     assert "| 95 % CI |" in table and "Where the robot time goes" in table

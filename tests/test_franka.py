@@ -274,3 +274,27 @@ def test_the_end_effector_must_be_the_franka_hands_tool_point():
     flange = np.eye(4)  # no end effector set in Desk
     assert end_effector_problem(flange).startswith("its end effector is 103.4 mm and 45.0 deg off")
     assert "set the Franka Hand as end effector in Desk" in end_effector_problem(flange)
+
+
+def test_the_hand_counts_as_still_again_after_a_recover(franky, ram_cell):
+    """A new torque session starts its clock at 0: stillness is judged afresh, not from when
+    the hand was still in the session before."""
+    from skills.nodes.base import STILL_TIME
+    from skills.robot.franka import FrankaRobot
+
+    with FrankaRobot(ram_cell, franky.host, stall_after=0.05) as robot:
+        robot.advance(1.0)
+        assert robot.still_for() >= STILL_TIME  # at rest, holding
+        goal = robot.state().pose_ee_in_base.copy()
+        goal[2, 3] += 0.02
+        robot.move_to(goal, free_space=True)  # a free-space move, its joints checked
+        robot.advance(0.1)
+        assert robot.still_for() == 0.0  # moving
+        assert _wait(robot).reason == "reached"
+        robot.advance(0.5)
+        robot.inject_stall(0.2)
+        robot.advance(0.5)
+        assert robot.fault.startswith("control loop stalled: ")
+        robot.recover()
+        robot.advance(0.3)
+        assert robot.still_for() >= STILL_TIME

@@ -547,7 +547,7 @@ def test_the_fine_insert_pushes_before_it_calls_a_part_seated(ram_cell, wrench, 
 class _StepRobot(_StillRobot):
     """A still robot that also takes (and forgets) the fine insert's step moves."""
 
-    def move_to(self, pose, speed, contact_speed=None, gentle=True):
+    def move_to(self, pose, speed, contact_speed=None):
         self.moves = getattr(self, "moves", 0) + 1
 
 

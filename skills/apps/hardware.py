@@ -41,6 +41,13 @@ class HardwareResult:
     priority: str
     run_dir: str
     fault: str = ""  # the first safety limit or fault that stopped a motion ("" if none)
+    cycle_s: float = 0.0  # robot time from the tree's first tick to its verdict
+    # with the estimated contact force over 20 N (no simulator here: the estimate, at the ticks)
+    time_over_20n_s: float = 0.0
+    longest_over_20n_s: float = 0.0
+    path_m: float = 0.0  # the tool point's path length
+    jerk: float = 0.0  # the tool point's mean jerk [m/s^3] (skills.apps.metrics.mean_jerk)
+    phases: dict | None = None  # robot time of each phase [s] (skills.apps.metrics.PHASES)
 
 
 def open_camera(cell: Cell, camera: str, calibration_target: bool = False):
@@ -133,6 +140,12 @@ def run_on_franka(
         priority,
         str(run_dir),
         stops[0] if stops else "",
+        round(result.sim_s, 3),
+        result.over_20n_estimated_s,
+        result.longest_over_20n_estimated_s,
+        result.path_m,
+        result.jerk,
+        result.phases,
     )
     finish_run_folder(run_dir, asdict(outcome), root, cell)
     return outcome

@@ -2,9 +2,11 @@
 tool point's path and jerk, and a success rate's confidence interval.
 
 A :class:`RunMeter` watches a tree tick by tick. Each stretch of robot time goes to the phase
-the running node was in (its ``activity``, one of :data:`PHASES`); robot time that passes
-inside a tick is the camera's (a capture waits for its frame: a frame period in simulation,
-the frame and the vision's computing on a Franka).
+the running node was in (its ``activity``, one of :data:`PHASES`). Robot time can also pass
+inside a tick: the camera's, while a node's capture waits for its frame (a frame period in
+simulation; on a Franka, as long as the camera takes), and on a Franka the tick's own
+computing (the vision, a move's planning), which goes to the phase of the node running after
+the tick.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ PHASES = (
     "other",
 )
 CAMERA = "camera"
+FORCE_BUDGET = 20.0  # [N] the estimated force a Franka run is timed over (the simulator: truth)
 
 
 def wilson(successes: int, trials: int, z: float = 1.96) -> list[float]:
@@ -59,19 +62,38 @@ class RunMeter:
     def __init__(self, start: float):
         self.start = start
         self.timeline: list[list] = []  # [node, phase, t0, t1], robot time from the start
+        self.over_s = 0.0  # with the force given to tick() over FORCE_BUDGET [s]
+        self.longest_over_s = 0.0  # its longest stretch [s]
+        self._run = 0.0
         self._open: tuple[str, str, float] | None = None
+        self._captured = 0.0  # the tree's nodes' capture time seen so far [s]
         self._t: list[float] = []
         self._p: list[np.ndarray] = []
 
-    def tick(self, root, before: float, time: float, position: np.ndarray) -> None:
+    def tick(
+        self, root, before: float, time: float, position: np.ndarray, force: float | None = None
+    ) -> None:
         """Record a tick that started at robot time ``before`` and ended at ``time``, the
-        tool point then at ``position`` [m]."""
+        tool point then at ``position`` [m] (and, where no simulator times it, the estimated
+        contact force then, ``force`` [N])."""
+        now = running_activity(root)
         if self._open is not None:
             node, phase, t0 = self._open
             self._add(node, phase, t0, before)
-            if time > before + 1e-9:  # time passed inside the tick: a capture
-                self._add(node, CAMERA, before, time)
-        now = running_activity(root)
+        captured = sum(getattr(n, "capture_s", 0.0) for n in root.iterate())
+        camera, self._captured = max(0.0, captured - self._captured), captured
+        if time > before + 1e-9:  # robot time passed inside the tick
+            who = now or (self._open[:2] if self._open else ("", "other"))
+            split = before + min(camera, time - before)
+            self._add(who[0], CAMERA, before, split)
+            self._add(who[0], who[1], split, time)
+        if force is not None and self._t:
+            if force > FORCE_BUDGET:
+                step = time - self._t[-1]
+                self.over_s, self._run = self.over_s + step, self._run + step
+                self.longest_over_s = max(self.longest_over_s, self._run)
+            else:
+                self._run = 0.0
         self._open = (now[0], now[1], time) if now else None
         self._t.append(time)
         self._p.append(np.array(position[:3], float))

@@ -106,7 +106,7 @@ def plot_wrench(log_path: Path, out: Path, cell: Cell) -> Path:
 
 # One light colour a phase (skills.apps.metrics.PHASES), shaded behind the wrench.
 PHASE_COLOURS = dict(
-    zip(PHASES, [matplotlib.colormaps["Pastel1"](i % 9) for i in range(len(PHASES))], strict=True)
+    zip(PHASES, [matplotlib.colormaps["Set3"](i) for i in range(len(PHASES))], strict=True)
 )
 PHASE_COLOURS["other"] = (0.95, 0.95, 0.95, 1.0)
 

@@ -39,6 +39,8 @@ class RunResult:
     phases: dict | None = None  # robot time of each phase [s]
     path_m: float = 0.0  # the tool point's path
     jerk: float = 0.0  # the tool point's mean jerk [m/s^3] (skills.apps.metrics.mean_jerk)
+    over_20n_estimated_s: float = 0.0  # with the estimated force over 20 N, at the ticks
+    longest_over_20n_estimated_s: float = 0.0  # its longest stretch
 
 
 def statuses(root: py_trees.behaviour.Behaviour) -> dict[str, str]:
@@ -169,7 +171,8 @@ def run_tree(
         tree.tick()
         ticks += 1
         state = robot.state()
-        meter.tick(root, before, state.time, state.pose_ee_in_base[:3, 3])
+        estimate = float(np.linalg.norm(state.wrench_ee[:3]))
+        meter.tick(root, before, state.time, state.pose_ee_in_base[:3, 3], estimate)
         if on_tick is not None:
             on_tick()
         now = statuses(root)
@@ -232,4 +235,6 @@ def run_tree(
         phases,
         round(meter.path_m(), 4),
         round(meter.jerk(), 3),
+        round(meter.over_s, 3),
+        round(meter.longest_over_s, 3),
     )

@@ -289,12 +289,12 @@ def markdown(study: str, rows: list[dict]) -> str:
     ablation = study == "ablation"
     board = "" if ablation else " board |"
     paper = " paper, RAM (of 200) |" if ablation else " paper, RAM |"
-    lines = [
+    header = (
         f"| row |{board} success | 95 % CI |{paper} mean steps | cycle s, mean | cycle s, p95 | "
         "seated (truth) | verdict disagrees | peak force N | over the force limit | "
-        "over 20 N > 1 s | s over 20 N, mean | path m, mean | jerk m/s^3, mean |",
-        "|---" * (14 if ablation else 15) + "|",
-    ]
+        "over 20 N > 1 s | s over 20 N, mean | path m, mean | jerk m/s^3, mean |"
+    )
+    lines = [header, "|---" * (header.count("|") - 1) + "|"]
     for r in rows:
         low, high = r["success_ci95"]
         ours = f"{r['success']}/{r['trials']}"
@@ -323,10 +323,8 @@ def markdown(study: str, rows: list[dict]) -> str:
         "",
     ]
     met = [p for p in PHASES if any(p in r["phase_s_mean"] for r in rows)]
-    lines += [
-        "| row |" + board + " " + " | ".join(met) + " |",
-        "|---" * (len(met) + (1 if ablation else 2)) + "|",
-    ]
+    header = "| row |" + board + "".join(f" {p} |" for p in met)
+    lines += [header, "|---" * (header.count("|") - 1) + "|"]
     for r in rows:
         cells = [r["name"]] + ([] if ablation else [r["board"]])
         cells += [f"{r['phase_s_mean'].get(p, 0.0):.2f}" for p in met]

@@ -52,6 +52,34 @@ def peak_joint_speed(trajectory: CartesianTrajectory, q0: np.ndarray, arm: ArmMo
     return peak
 
 
+def slowed_limits(
+    T_start: np.ndarray,
+    T_goal: np.ndarray,
+    limits: tuple[tuple, tuple, tuple],
+    q0: np.ndarray,
+    arm: ArmModel,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return the Cartesian ``limits`` (velocity, acceleration, jerk: each (translation,
+    rotation)) of the straight-line move from ``T_start`` to ``T_goal``, from joint angles
+    ``q0``, slowed in time until every joint stays within JOINT_SPEED_SHARE of the FR3's
+    speed limit (at most MAX_SLOWDOWN times)."""
+    velocity, acceleration, jerk = (np.array(v, float) for v in limits)
+    allowed = JOINT_SPEED_SHARE * np.array(fr3.JOINT_SPEED_LIMITS)
+    slowed = 1.0
+    for _ in range(RETIMES):
+        trajectory = CartesianTrajectory(T_start, T_goal, velocity, acceleration, jerk)
+        ratio = float(np.max(peak_joint_speed(trajectory, q0, arm) / allowed))
+        if not np.isfinite(ratio):  # the rates blew up (a singularity): as slow as allowed
+            ratio = np.inf
+        if ratio <= 1.0 or slowed >= MAX_SLOWDOWN:
+            break
+        # Time scaled by r: speeds / r, accelerations / r^2, jerks / r^3 (a margin of 2 %).
+        r = min(ratio * 1.02, MAX_SLOWDOWN / slowed)
+        slowed *= r
+        velocity, acceleration, jerk = velocity / r, acceleration / r**2, jerk / r**3
+    return velocity, acceleration, jerk
+
+
 def within_joint_speeds(
     T_start: np.ndarray,
     T_goal: np.ndarray,
@@ -60,22 +88,8 @@ def within_joint_speeds(
     arm: ArmModel,
 ) -> CartesianTrajectory:
     """Return the straight-line move from ``T_start`` to ``T_goal`` at the Cartesian
-    ``limits`` (velocity, acceleration, jerk: each (translation, rotation)), slowed in time
-    until every joint stays within JOINT_SPEED_SHARE of the FR3's speed limit."""
-    velocity, acceleration, jerk = (np.array(v, float) for v in limits)
-    allowed = JOINT_SPEED_SHARE * np.array(fr3.JOINT_SPEED_LIMITS)
-    trajectory = CartesianTrajectory(T_start, T_goal, velocity, acceleration, jerk)
-    slowed = 1.0
-    for _ in range(RETIMES):
-        ratio = float(np.max(peak_joint_speed(trajectory, q0, arm) / allowed))
-        if not np.isfinite(ratio) or ratio <= 1.0 or slowed >= MAX_SLOWDOWN:
-            break
-        # Time scaled by r: speeds / r, accelerations / r^2, jerks / r^3 (a margin of 2 %).
-        r = min(ratio * 1.02, MAX_SLOWDOWN / slowed)
-        slowed *= r
-        velocity, acceleration, jerk = velocity / r, acceleration / r**2, jerk / r**3
-        trajectory = CartesianTrajectory(T_start, T_goal, velocity, acceleration, jerk)
-    return trajectory
+    ``limits``, slowed in time as :func:`slowed_limits` says."""
+    return CartesianTrajectory(T_start, T_goal, *slowed_limits(T_start, T_goal, limits, q0, arm))
 
 
 def _rotation_error(R_goal: np.ndarray, R: np.ndarray) -> np.ndarray:

@@ -61,6 +61,7 @@ class SkillNode(BehaviourWithPorts):
         self._port_error = ""
         self._dropped = ""  # why the part is gone from the hand, while the hand backs off
         self.activity = self.ACTIVITY
+        self.capture_s = 0.0  # robot time this node's captures took, all told [s]
 
     # In an assembly the cell, the teach data and the policy are those of the slot the tree
     # is filling (UseSlot chose it), so the nodes made for one part work slot by slot.
@@ -156,10 +157,13 @@ class SkillNode(BehaviourWithPorts):
 
     def capture_frame(self):
         """Return (frame, '') or (None, what is wrong): no frame, or one that shows nothing."""
+        start = self.now()
         try:
             frame = self.robot.capture()
         except RobotError as exc:
             return None, str(exc)
+        finally:
+            self.capture_s += self.now() - start
         problem = frame_problem(frame)
         return (None, problem) if problem else (frame, "")
 
@@ -184,6 +188,8 @@ def _failing_on_bad_ports(method, name: str):
 
     @functools.wraps(method)
     def wrapper(self, *args, **kwargs):
+        if name == "initialise":
+            self.activity = self.ACTIVITY  # not what it was doing when it last ran
         if name == "update" and self.slots is not None and self.robot is not None:
             if self._dropped:  # the part is gone: back off, then fail saying where
                 done, error = self.motion_done()

@@ -46,10 +46,10 @@ MAX_LEAD = 0.003  # [m] the set-point never leads the measured pose by more (~9 
 # own (unbraked, the part struck the key, a chamfer or the slot's floor at 11-17 mm/s: 60-90 N
 # for a millisecond).
 CONTACT_SPEED = 0.005  # [m/s]
-# A step that leaves the part's edge, by the detailed image, more than this above the slot's
-# opening cannot touch anything: it moves unbraked, and a free state after it needs no press
-# (nothing can push back yet). The image's depth is within 0.11 mm of the truth
-# (skills.nodes.poses.DEPTH_ERROR); the arm stops a 20 mm/s step within 0.2 mm of its set-point.
+# A step from the free state whose end leaves the part's edge, by the detailed image, more than
+# this above the slot's opening cannot touch anything: it goes on down, unbraked, to this far
+# above the opening, where the press takes over as after any unclear step. The image's depth is
+# within 0.11 mm of the truth (skills.nodes.poses.DEPTH_ERROR).
 FREE_GAP = 0.001  # [m]
 TARE_TICKS = 5  # ticks of the free-space wrench averaged into its bias (0.1 s at 50 Hz)
 TARE_MAX_FORCE = 15.0  # [N] a free-space bias beyond this is a fault, not model error
@@ -89,7 +89,7 @@ class ResidualRLFineInsert(SkillNode):
 
     ACTIVITY = "step"
     NEEDS = ("robot", "cell", "rng", "teach", "policy")
-    _free_step = False  # the last step was planned clear of everything (FREE_GAP)
+    _free_step = False  # the last step went down clear of everything (FREE_GAP)
     LIMITS = {
         "alpha": (0.0, 1.0),
         "alpha_far": (0.0, 1.0),
@@ -208,7 +208,8 @@ class ResidualRLFineInsert(SkillNode):
             if self._phase is Phase.MOVE:
                 return self._after_move()
             return self._after_press()
-        if not self.hand_still():
+        if self.robot.still_for() <= 0.0:  # the part rests on something: still once it stops
+            self.activity = "settle"
             return running(self, f"step {self._steps}: waiting for the hand to be still")
         return self._sense_and_move()
 
@@ -219,8 +220,6 @@ class ResidualRLFineInsert(SkillNode):
         the pose; over the few millimetres of a fine insert it is constant, so it is measured
         once here, above the slot, and taken off every reading (as one tares a force sensor).
         """
-        if not self._tare and not self.hand_still():  # no inertial force in the bias
-            return running(self, "waiting for the hand to be still before the tare")
         self._tare.append(self.robot.state().wrench_ee)
         if len(self._tare) < TARE_TICKS:
             return running(self, "measuring the wrench bias in free space", "tare")
@@ -234,7 +233,7 @@ class ResidualRLFineInsert(SkillNode):
                 "load in the hand (part.mass) and the robot's torque sensors"
             )
         self._phase = Phase.SENSE
-        return self._sense_and_move()  # still: the tare's ticks were
+        return self._sense_and_move()
 
     def _sense_and_move(self) -> Status:
         rl = self.cell.rl
@@ -256,9 +255,13 @@ class ResidualRLFineInsert(SkillNode):
         if norm > MAX_STEP:
             u[:3] *= MAX_STEP / norm
         goal = self._next_setpoint(u)
-        self._free_step = self._state == FREE and self._gap(goal) > FREE_GAP
+        gap = self._gap(goal)
+        self._free_step = self._state == FREE and gap > FREE_GAP
+        if self._free_step:  # clear of everything: on down to FREE_GAP over the opening
+            goal = goal @ make_transform(np.eye(3), (0.0, 0.0, gap - FREE_GAP))
+            self._goal = goal
         brake = 0.0 if self._free_step else CONTACT_SPEED
-        self.robot.move_to(goal, STEP_SPEED, contact_speed=brake, gentle=False)
+        self.robot.move_to(goal, STEP_SPEED, contact_speed=brake)
         self._phase = Phase.MOVE
         self._steps += 1
         return running(
@@ -350,8 +353,6 @@ class ResidualRLFineInsert(SkillNode):
         self._state = self._encode(self.robot.state().wrench_ee)
         self._blocked = self._state[2] < 0  # the board pushes back along the insertion axis
         if belief(self._state):
-            return self._check()
-        if self._free_step and self._state == FREE:  # still clear of everything: no press
             return self._check()
         if self.param("unclear") == "random":  # no press: a random state for an unclear one
             self._state = tuple(int(s) for s in self.rng.integers(-1, 2, 6))

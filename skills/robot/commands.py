@@ -19,7 +19,7 @@ import numpy as np
 
 from skills.control import fr3, limits
 from skills.control.impedance import damping_from_stiffness
-from skills.control.joint_speed import within_joint_speeds
+from skills.control.joint_speed import slowed_limits
 from skills.control.model import ArmModel
 from skills.control.servo import (
     EVENT_REASONS,
@@ -139,7 +139,6 @@ class ImpedanceCommands:
         start=None,
         contact_speed: float = 0.0,
         free_space: bool = False,
-        gentle: bool = True,
     ) -> None:
         """Move the set-point to a pose along a jerk-limited straight line.
 
@@ -149,8 +148,6 @@ class ImpedanceCommands:
                 acceleration and jerk limits are scaled alike, so a slow move is also gentle.
             free_space: plan with the cell's free-space limits (``controller.free_space``):
                 a move where nothing is near and the camera is not capturing.
-            gentle: scale the acceleration and jerk limits with ``speed`` (False: only the
-                speed is lower; a short step then is not slower than its speed makes it).
             start: where the line starts (default: the current set-point).
             contact_speed: the tool point moves no faster than this [m/s] (0: no cap) until
                 the next command; past it a stiff damper brakes it. A move in contact uses it:
@@ -178,20 +175,22 @@ class ImpedanceCommands:
         (lin, ang), acc, jerk = self.cell.controller.limits(free_space)
         scale = 1.0 if speed is None else min(1.0, speed / lin)
         s = self._loop
+        given = start
         if start is None:
             with self._guard():
                 start = s.T_sp.copy()
-        gentleness = scale if gentle else 1.0
-        acc, jerk = np.array(acc) * gentleness, np.array(jerk) * gentleness
+        acc, jerk = np.array(acc) * scale, np.array(jerk) * scale
         velocity = (lin * scale, ang * scale)
         if free_space:  # at the free-space limits a joint may be the one that limits the move
             with self._guard():
                 q = self._loop.q.copy()
-            trajectory = within_joint_speeds(
+            velocity, acc, jerk = slowed_limits(
                 start, pose_ee_in_base, (velocity, acc, jerk), q, self._kinematics()
             )
-        else:
-            trajectory = CartesianTrajectory(start, pose_ee_in_base, velocity, acc, jerk)
+            if given is None:  # the check took a while: a loop in another process ran on
+                with self._guard():
+                    start = s.T_sp.copy()
+        trajectory = CartesianTrajectory(start, pose_ee_in_base, velocity, acc, jerk)
         with self._guard():
             self._start("move")
             s.T_sp[:] = start
@@ -205,9 +204,20 @@ class ImpedanceCommands:
             s.ints[Int.MODE] = MOVE
 
     def _kinematics(self) -> ArmModel:
-        """The arm's kinematics from published data (a move's joint speeds), made once."""
+        """The arm's kinematics from published data (a move's joint speeds), made once, and
+        the check run once on a short move (its first run loads code: a quarter second)."""
         if getattr(self, "_arm_kinematics", None) is None:
-            self._arm_kinematics = ArmModel()
+            arm = ArmModel()
+            q = np.array(self.cell.home_q, float)
+            T = arm.pose(q)
+            slowed_limits(
+                T,
+                T @ make_transform(np.eye(3), [0.0, 0.0, 0.001]),
+                self.cell.controller.limits(),
+                q,
+                arm,
+            )
+            self._arm_kinematics = arm
         return self._arm_kinematics
 
     def move_relative(self, delta_ee: np.ndarray, speed: float | None = None) -> None:

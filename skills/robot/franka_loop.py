@@ -269,6 +269,8 @@ def _session(plf, robot, model, params, settings, shared, lock, conn, command, n
             state.ff[:] = 0.0
             state.tau[:] = 0.0
             status[TIME] = 0.0
+            # robot time starts again: the law decides stillness afresh from the first tick
+            state.command[servo.Slot.STILL_SINCE] = -1.0
     except Exception as exc:
         conn.send((number, "error", f"cannot start a torque session: {exc}"))
         return

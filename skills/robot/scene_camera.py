@@ -34,7 +34,8 @@ class SceneCamera:
     def capture(self, pose_ee_in_base: np.ndarray, time: float) -> RGBDFrame:
         """Pose the simulated arm at ``pose_ee_in_base`` and render its wrist camera."""
         self._scene.reset_to_pose(pose_ee_in_base)
-        frame = self._scene.capture()
+        # the franky-sim arm is the one that waits for its frames: render at once
+        frame = self._scene.camera.capture(self._scene.state().pose_ee_in_base, time)
         return dataclasses.replace(frame, pose_ee_in_base=pose_ee_in_base.copy(), time=time)
 
     def close(self) -> None:
