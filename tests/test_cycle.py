@@ -19,12 +19,6 @@ from skills.control.model import ArmModel
 from skills.control.trajectory import CartesianTrajectory
 from skills.nodes.base import STILL_TIME
 from skills.nodes.pbvs_rough_locate import PBVSRoughLocate
-from skills.nodes.residual_rl_fine_insert import (
-    CONTACT_SPEED,
-    FREE_GAP,
-    Phase,
-    ResidualRLFineInsert,
-)
 from skills.rl.qtable import choose_policy
 from skills.robot.mujoco import MujocoRobot, taught_robot
 from skills.robot.mujoco_loop import FORCE_BUDGET
@@ -161,38 +155,6 @@ def test_the_true_contact_force_over_20_n_is_timed_and_its_longest_stretch_kept(
         assert 0 < truth.longest_over_budget <= truth.time_over_budget + 1e-9
         robot.reset(np.array(ram_cell.home_q))
         assert robot.truth().time_over_budget == 0.0 == robot.truth().longest_over_budget
-
-
-@pytest.mark.sim
-def test_a_step_clear_of_everything_goes_down_unbraked_and_the_press_takes_over(ram_cell):
-    teach = load_teach(ram_cell)
-    rng = np.random.default_rng(3)
-    robot = taught_robot(ram_cell, teach.robot_seed, rng)
-    robot.reset_to_pose(teach.T_detailed)  # the edge 5 mm over the opening
-    moves = []
-    move_to = robot.move_to
-    robot.move_to = lambda *a, **k: moves.append(k) or move_to(*a, **k)
-    py_trees.blackboard.Blackboard.clear()
-    node = make(ResidualRLFineInsert)
-    setup = {"robot": robot, "cell": ram_cell, "rng": rng, "teach": teach}
-    node.setup(**setup, policy=choose_policy(ram_cell, None))
-    for _ in range(200):
-        node.tick_once()
-        if node._phase is Phase.PRESS or node.status is not Status.RUNNING:
-            break
-        robot.advance(0.02)
-    assert len(moves) == 1 and moves[0]["contact_speed"] == 0.0  # step 1: unbraked
-    depth = robot.truth().inserted_depth
-    assert -FREE_GAP - 0.0005 < depth < -FREE_GAP + 0.0005  # down to 1 mm over the opening
-    assert node._phase is Phase.PRESS  # nothing read yet: the press, as after any unclear step
-    for _ in range(400):  # the press ends on the board or in the slot
-        robot.advance(0.02)
-        node.tick_once()
-        if len(moves) == 2 or node.status is not Status.RUNNING:
-            break
-    assert node._presses == 1
-    if len(moves) == 2:  # not seated by the press: the next step starts at the opening, braked
-        assert moves[1]["contact_speed"] == CONTACT_SPEED
 
 
 def test_a_study_row_carries_the_integrators_metrics():

@@ -46,11 +46,6 @@ MAX_LEAD = 0.003  # [m] the set-point never leads the measured pose by more (~9 
 # own (unbraked, the part struck the key, a chamfer or the slot's floor at 11-17 mm/s: 60-90 N
 # for a millisecond).
 CONTACT_SPEED = 0.005  # [m/s]
-# A step from the free state whose end leaves the part's edge, by the detailed image, more than
-# this above the slot's opening cannot touch anything: it goes on down, unbraked, to this far
-# above the opening, where the press takes over as after any unclear step. The image's depth is
-# within 0.11 mm of the truth (skills.nodes.poses.DEPTH_ERROR).
-FREE_GAP = 0.001  # [m]
 TARE_TICKS = 5  # ticks of the free-space wrench averaged into its bias (0.1 s at 50 Hz)
 TARE_MAX_FORCE = 15.0  # [N] a free-space bias beyond this is a fault, not model error
 # A part blocked this many times at one depth inside the slot is stopped by something there
@@ -64,7 +59,6 @@ STUCK_MIN_DEPTH = 0.0005  # [m] past the opening: in the slot, not on its edge
 # answer does not work for the part as it sits now: the next step takes its best action not
 # yet tried there. One unchanged step is not enough (joint friction can stall a step).
 STALL_STEPS = 2
-FREE = (0, 0, 0, 0, 0, 0)  # the contact state with nothing over its threshold
 
 
 class Phase(enum.Enum):
@@ -89,7 +83,6 @@ class ResidualRLFineInsert(SkillNode):
 
     ACTIVITY = "step"
     NEEDS = ("robot", "cell", "rng", "teach", "policy")
-    _free_step = False  # the last step went down clear of everything (FREE_GAP)
     LIMITS = {
         "alpha": (0.0, 1.0),
         "alpha_far": (0.0, 1.0),
@@ -136,7 +129,6 @@ class ResidualRLFineInsert(SkillNode):
         self._blocked = False  # the last step or press ended pushed back along the insertion axis
         self._checks: list[float | None] = []  # each check's depth if blocked, else None
         self._goal = None
-        self._free_step = False
         self._pending = None  # (state, action) waiting for its reward
         self._stall: list[tuple] = []  # the states the last steps started from
         self._tried: set[int] = set()  # actions taken while the state has not changed
@@ -254,14 +246,7 @@ class ResidualRLFineInsert(SkillNode):
         norm = np.linalg.norm(u[:3])
         if norm > MAX_STEP:
             u[:3] *= MAX_STEP / norm
-        goal = self._next_setpoint(u)
-        gap = self._gap(goal)
-        self._free_step = self._state == FREE and gap > FREE_GAP
-        if self._free_step:  # clear of everything: on down to FREE_GAP over the opening
-            goal = goal @ make_transform(np.eye(3), (0.0, 0.0, gap - FREE_GAP))
-            self._goal = goal
-        brake = 0.0 if self._free_step else CONTACT_SPEED
-        self.robot.move_to(goal, STEP_SPEED, contact_speed=brake)
+        self.robot.move_to(self._next_setpoint(u), STEP_SPEED, contact_speed=CONTACT_SPEED)
         self._phase = Phase.MOVE
         self._steps += 1
         return running(
@@ -270,11 +255,6 @@ class ResidualRLFineInsert(SkillNode):
             f"s_xy {np.linalg.norm(s_v[:2]) * 1000:.2f} mm",
             "step",
         )
-
-    def _gap(self, pose: np.ndarray) -> float:
-        """How far the part's edge at the tool-point pose is above the opening, by the
-        detailed image's seated pose [m] (negative: in the slot)."""
-        return -inserted_depth(self.cell, self._T_seated, pose)
 
     def _stalled(self) -> frozenset:
         """The actions to pass over: those taken since the state last changed, once it has
