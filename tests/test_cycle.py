@@ -14,7 +14,7 @@ from py_trees.common import Status
 from skills.apps import studies
 from skills.apps.metrics import RunMeter, mean_jerk, wilson
 from skills.control import fr3
-from skills.control.joint_speed import JOINT_SPEED_SHARE, peak_joint_speed, within_joint_speeds
+from skills.control.joint_speed import JOINT_SPEED_SHARE, peak_joint_speed, slowed_limits
 from skills.control.model import ArmModel
 from skills.control.trajectory import CartesianTrajectory
 from skills.nodes.base import STILL_TIME
@@ -131,12 +131,20 @@ def test_a_move_that_would_turn_a_joint_too_fast_is_slowed_to_its_limit(ssd_cell
     allowed = JOINT_SPEED_SHARE * np.array(fr3.JOINT_SPEED_LIMITS)
     line = CartesianTrajectory(teach.T_global, teach.T_detailed, *fast)
     assert np.any(peak_joint_speed(line, q, arm) > allowed)  # the 75 deg turn to the socket
-    slowed = within_joint_speeds(teach.T_global, teach.T_detailed, fast, q, arm)
+    slowed = CartesianTrajectory(
+        teach.T_global,
+        teach.T_detailed,
+        *slowed_limits(teach.T_global, teach.T_detailed, fast, q, arm),
+    )
     assert slowed.duration > line.duration
     assert np.all(peak_joint_speed(slowed, q, arm) <= allowed * 1.01)
     assert np.allclose(slowed.T_goal, teach.T_detailed)  # the same line, slower
     gentle = ssd_cell.controller.limits(free_space=False)
-    kept = within_joint_speeds(teach.T_global, teach.T_detailed, gentle, q, arm)
+    kept = CartesianTrajectory(
+        teach.T_global,
+        teach.T_detailed,
+        *slowed_limits(teach.T_global, teach.T_detailed, gentle, q, arm),
+    )
     assert kept.duration == CartesianTrajectory(teach.T_global, teach.T_detailed, *gentle).duration
 
 

@@ -80,18 +80,6 @@ def slowed_limits(
     return velocity, acceleration, jerk
 
 
-def within_joint_speeds(
-    T_start: np.ndarray,
-    T_goal: np.ndarray,
-    limits: tuple[tuple, tuple, tuple],
-    q0: np.ndarray,
-    arm: ArmModel,
-) -> CartesianTrajectory:
-    """Return the straight-line move from ``T_start`` to ``T_goal`` at the Cartesian
-    ``limits``, slowed in time as :func:`slowed_limits` says."""
-    return CartesianTrajectory(T_start, T_goal, *slowed_limits(T_start, T_goal, limits, q0, arm))
-
-
 def _rotation_error(R_goal: np.ndarray, R: np.ndarray) -> np.ndarray:
     """The rotation vector from ``R`` to ``R_goal``, base frame."""
     return rotvec(R_goal @ R.T)

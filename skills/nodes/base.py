@@ -147,10 +147,11 @@ class SkillNode(BehaviourWithPorts):
         self.logger.debug(f"{self.name}: {message}")
         return Status.FAILURE
 
-    def hand_still(self) -> bool:
-        """Return whether the hand has been still for STILL_TIME (a sharp frame, a clean
-        tare); if not, the node's activity is settling."""
-        if self.robot.still_for() >= STILL_TIME:
+    def hand_still(self, dwell: float = STILL_TIME) -> bool:
+        """Return whether the hand is still and has been for ``dwell`` [s] (a sharp frame);
+        if not, the node's activity is settling."""
+        still = self.robot.still_for()
+        if still > 0.0 and still >= dwell:
             return True
         self.activity = "settle"
         return False

@@ -200,8 +200,7 @@ class ResidualRLFineInsert(SkillNode):
             if self._phase is Phase.MOVE:
                 return self._after_move()
             return self._after_press()
-        if self.robot.still_for() <= 0.0:  # the part rests on something: still once it stops
-            self.activity = "settle"
+        if not self.hand_still(dwell=0.0):  # the part rests on something: still once it stops
             return running(self, f"step {self._steps}: waiting for the hand to be still")
         return self._sense_and_move()
 
