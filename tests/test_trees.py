@@ -17,13 +17,13 @@ import py_trees
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from py_trees.parsers.behaviour_tree_xml import parse_behaviour_tree_xml
 
 from skills.errors import ConfigError
 from skills.nodes import NODE_TYPES
 from skills.nodes.base import Number
 from skills.trees import load_tree, load_xml_tree, node_types, structure
 from skills.trees.check import COMPOSITES, DECORATORS
+from skills.trees.model import with_model
 
 ROOT = Path(__file__).resolve().parents[1]
 TREES = sorted((ROOT / "trees").glob("*.yaml")) + sorted((ROOT / "trees").glob("*.xml"))
@@ -244,14 +244,16 @@ YAML_ERRORS = [
         id="unknown-type",
     ),
     pytest.param(
-        leaf("    - type: Timeout  # <-\n"),
-        ["unknown node type 'Timeout'", "robot time", "valid: Sequence"],
-        id="timeout-not-offered",
+        leaf("    - type: SequenceWithMemory  # <-\n"),
+        ["BT.CPP's 'SequenceWithMemory' is not offered", "resumes at a failed child", "use Sequence"],
+        id="refused-builtin",
     ),
     pytest.param(
-        leaf("    - type: Parallel  # <-\n"),
-        ["unknown node type 'Parallel'", "valid: Sequence"],
-        id="parallel-not-offered",
+        leaf("    - type: Parallel  # <-\n      success_count: 2\n      children:\n"
+             "        - {type: Retreat}\n        - {type: Retreat, name: b}\n"
+             "        - {type: Retreat, name: c}\n"),
+        ["Parallel: success_count must be -1 or 3 (all the children) or 1"],
+        id="parallel-threshold-not-offered",
     ),
     pytest.param(
         leaf("    - type: [Retreat]  # <-\n"), ["type must be a single value"], id="type-is-list"
@@ -406,27 +408,27 @@ YAML_ERRORS = [
     ),
     pytest.param(
         "tree:\n  type: Retry  # <-\n  child:\n    type: Retreat\n",
-        ["Retry: needs 'num_failures' (a whole number > 0)"],
+        ["Retry: needs 'num_failures' (tries of a failing child, the first included"],
         id="retry-without-count",
     ),
     pytest.param(
         "tree:\n  type: Retry\n  num_failures: 0  # <-\n  child:\n    type: Retreat\n",
-        ["Retry: num_failures must be a whole number > 0, got '0'"],
+        ["Retry: num_failures must be a whole number >= 1, got '0'"],
         id="retry-zero",
     ),
     pytest.param(
         "tree:\n  type: Retry\n  num_failures: three  # <-\n  child:\n    type: Retreat\n",
-        ["num_failures must be a whole number > 0, got 'three'"],
+        ["num_failures must be a whole number >= 1, got 'three'"],
         id="retry-text",
     ),
     pytest.param(
         "tree:\n  type: Retry\n  num_failures: 1.5  # <-\n  child:\n    type: Retreat\n",
-        ["num_failures must be a whole number > 0, got '1.5'"],
+        ["num_failures must be a whole number >= 1, got '1.5'"],
         id="retry-fraction",
     ),
     pytest.param(
         "tree:\n  type: Retry\n  num_failures: -2  # <-\n  child:\n    type: Retreat\n",
-        ["num_failures must be a whole number > 0, got '-2'"],
+        ["num_failures must be a whole number >= 1, got '-2'"],
         id="retry-negative",
     ),
     pytest.param(
@@ -585,13 +587,13 @@ XML_ERRORS = [
     ),
     pytest.param(
         xml_tree('<Timeout duration="5"> <!-- <- -->\n<Retreat/>\n</Timeout>\n'),
-        ["unknown node type 'Timeout'", "robot time", "valid: Sequence"],
-        id="timeout-not-offered",
+        ["Timeout: unknown key 'duration'; valid: name, msec"],
+        id="timeout-in-msec",
     ),
     pytest.param(
-        xml_tree('<Parallel> <!-- <- -->\n<Retreat name="a"/><Retreat name="b"/>\n</Parallel>\n'),
-        ["unknown node type 'Parallel'"],
-        id="parallel-not-offered",
+        xml_tree('<IfThenElse> <!-- <- -->\n<Retreat name="a"/><Retreat name="b"/>\n</IfThenElse>\n'),
+        ["BT.CPP's 'IfThenElse' is not offered", "write Fallback of (Sequence"],
+        id="refused-control",
     ),
     pytest.param(
         xml_tree("<Sequence>\n<Retreat>\n</Sequence> <!-- <- -->\n"),
@@ -675,12 +677,12 @@ XML_ERRORS = [
     ),
     pytest.param(
         xml_tree('<Retry num_failures="abc"> <!-- <- -->\n<Retreat/></Retry>\n'),
-        ["Retry: num_failures must be a whole number > 0, got 'abc'"],
+        ["Retry: num_failures must be a whole number >= 1, got 'abc'"],
         id="constructor-value-does-not-convert",
     ),
     pytest.param(
         xml_tree('<Retry num_failures="0"> <!-- <- -->\n<Retreat/></Retry>\n'),
-        ["num_failures must be a whole number > 0, got '0'"],
+        ["num_failures must be a whole number >= 1, got '0'"],
         id="retry-zero",
     ),
     pytest.param(
@@ -743,24 +745,6 @@ def test_xml_error(tmp_path, text, fragments):
         assert fragment in message, message
 
 
-def test_py_trees_alone_lets_a_bad_constructor_value_pass(tmp_path):
-    # Why trees.py checks first and parses with a strict logger: without them, py_trees' parser
-    # only logs the failed conversion (to a no-op logger) and hands the raw text on.
-    path = _write(tmp_path, xml_tree('<Retry num_failures="abc"><Retreat/></Retry>\n'), ".xml")
-    root = parse_behaviour_tree_xml(str(path), node_registry=dict(NODE_TYPES))
-    assert root.num_failures == "abc"
-
-
-def test_strict_logger_turns_py_trees_warnings_into_config_errors(tmp_path, monkeypatch):
-    from skills.trees import xml_tree as xml_loader
-
-    unchecked = ET.fromstring('<Retry num_failures="abc"><Retreat/></Retry>')
-    monkeypatch.setattr(xml_loader, "check_tree", lambda *args: unchecked)  # py_trees' parser only
-    path = _write(tmp_path, xml_tree('<Retry num_failures="abc"><Retreat/></Retry>\n'), ".xml")
-    with pytest.raises(ConfigError, match=r"tree\.xml:4: py_trees cannot build the tree: .*abc"):
-        load_xml_tree(path)
-
-
 def test_parsed_nodes_log_without_raising():
     root = load_xml_tree(INSERT_XML)
     leaf_node = next(n for n in root.iterate() if isinstance(n, NODE_TYPES["Retreat"]))
@@ -769,22 +753,26 @@ def test_parsed_nodes_log_without_raising():
 
 
 @pytest.mark.parametrize("xml", ["insert.xml", "assemble.xml"])
-def test_tree_nodes_model_lists_every_port(xml):
-    model = ET.parse(ROOT / "trees" / xml).getroot().find("TreeNodesModel")
+def test_the_shipped_tree_nodes_model_is_the_one_the_node_classes_make(xml):
+    text = (ROOT / "trees" / xml).read_text(encoding="utf-8")
+    assert with_model(text, Path(xml)) == text, f"run: skills model trees/{xml}"
+    model = ET.fromstring(text).find("TreeNodesModel")
     listed = {
         element.attrib["ID"]: (
+            element.tag,
             [p.attrib["name"] for p in element.findall("input_port")],
             [p.attrib["name"] for p in element.findall("output_port")],
         )
         for element in model
     }
     declared = {
-        kind: (list(cls.input_ports()), list(cls.output_ports()))
+        kind: (cls.MODEL, list(cls.input_ports()), list(cls.output_ports()))
         for kind, cls in NODE_TYPES.items()
     }
-    stale = {k: (listed.get(k), ports) for k, ports in declared.items() if listed.get(k) != ports}
-    assert not stale, f"trees/{xml}'s TreeNodesModel differs from the ports: {stale}"
-    assert set(listed) == set(declared)
+    assert listed == declared
+    for port in model.iter():
+        if port.tag.endswith("_port"):  # every port typed and described, as Groot2 shows it
+            assert port.attrib["type"] and port.text, ET.tostring(port)
 
 
 _JUNK = [
@@ -954,3 +942,31 @@ def test_doc_examples_load(tmp_path, language, suffix):
     for block in blocks:
         py_trees.blackboard.Blackboard.clear()
         assert load_tree(_write(tmp_path, block, suffix))
+
+
+def test_the_model_command_prints_writes_and_checks_the_model(tmp_path, capsys):
+    from skills.apps.commands.model import main
+
+    assert main([]) == 0
+    printed = capsys.readouterr().out
+    assert printed.startswith("<TreeNodesModel>") and '<Condition ID="IsInserted">' in printed
+    path = tmp_path / "t.xml"
+    bare = INSERT_XML.read_text(encoding="utf-8")
+    bare = bare[: bare.index("  <TreeNodesModel>")] + "</root>\n"
+    path.write_text(bare, encoding="utf-8")
+    assert main(["--check", str(path)]) == 1
+    assert path.read_text(encoding="utf-8") == bare  # --check writes nothing
+    assert "run: skills model" in capsys.readouterr().err
+    assert main([str(path)]) == 0
+    assert main(["--check", str(path)]) == 0
+    py_trees.blackboard.Blackboard.clear()
+    assert structure(load_tree(path)) == _structure_of(INSERT_XML)
+
+
+def test_the_model_command_refuses_a_file_that_is_not_a_tree(tmp_path, capsys):
+    from skills.apps.commands.model import main
+
+    path = tmp_path / "t.xml"
+    path.write_text("<notroot/>\n", encoding="utf-8")
+    assert main([str(path)]) == 2
+    assert f"error: {path}: " in capsys.readouterr().err

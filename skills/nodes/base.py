@@ -47,6 +47,8 @@ class SkillNode(BehaviourWithPorts):
     """
 
     NEEDS: tuple[str, ...] = ("robot", "cell")
+    MODEL: str = "Action"  # its tag in BT.CPP's TreeNodesModel: Action or Condition
+    MOVES_ARM: bool = True  # it commands the arm (at most one child of a Parallel may)
     MOTION: bool = False  # the node only moves the arm through free space (no camera, no contact)
     # What the node is doing while it runs, one of skills.apps.metrics.PHASES: the run's
     # timeline (where the seconds go). A node whose work has stages sets self.activity.

@@ -13,6 +13,8 @@ class IsInserted(SkillNode):
     """SUCCESS if the fine insert judged the part seated."""
 
     NEEDS = ("robot", "cell")
+    MODEL = "Condition"
+    MOVES_ARM = False
     INPUT_PORTS = {
         "inserted": PortInformation(
             bool, required=False, default_value=False, description="the fine insert's verdict"

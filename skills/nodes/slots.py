@@ -147,6 +147,7 @@ class SlotNode(SkillNode):
 class UseSlot(SlotNode):
     """Choose the slot the nodes after it fill: its cell, teach data and policy."""
 
+    MOVES_ARM = False
     INPUT_PORTS = {
         "slot": PortInformation(str, required=True, description="the assembly's slot name"),
     }
@@ -333,6 +334,8 @@ class PocketWasEmpty(SlotNode):
     """SUCCESS when this slot's Pick found its pocket empty and ``skip`` is true (the tree goes
     on to the next slot); else FAILURE (an empty pocket stops the assembly cleanly)."""
 
+    MODEL = "Condition"
+    MOVES_ARM = False
     INPUT_PORTS = {
         "skip": PortInformation(
             bool,

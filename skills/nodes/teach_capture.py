@@ -14,6 +14,7 @@ SETTLE = 0.3  # [s] let the arm come to rest before the picture
 class TeachCapture(SkillNode):
     """Wait for the arm to settle, then capture the frame (with the EE pose it was taken at)."""
 
+    MOVES_ARM = False  # it only takes a frame
     INPUT_PORTS = {"view": PortInformation(str, required=True, description="a name for people")}
     OUTPUT_PORTS = {"frame": PortInformation(RGBDFrame, description="the captured frame")}
 

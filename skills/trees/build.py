@@ -3,8 +3,7 @@
 :func:`check_tree` walks the nodes in file order, checks each (:mod:`.check`) and expands every
 ``SubTree`` in place (:mod:`.subtrees`), into one flat BehaviorTree.CPP element tree: no
 subtrees, every key resolved, every literal checked. :func:`behaviours` builds the py_trees
-tree of that (the YAML loader); the XML loader hands it to py_trees' own BT.CPP parser. A YAML
-and an XML file with the same text so make the same tree.
+tree of that, for both formats: a YAML and an XML file with the same text make the same tree.
 """
 
 from __future__ import annotations
@@ -17,8 +16,6 @@ from py_trees.ports import CONST_PREFIX, DOT_REPLACEMENT
 from skills.nodes import NODE_TYPES
 from skills.trees import subtrees
 from skills.trees.check import (
-    COMPOSITES,
-    DECORATORS,
     SUBTREE,
     File,
     arguments,
@@ -28,6 +25,7 @@ from skills.trees.check import (
     leaf,
     node_label,
 )
+from skills.trees.controls import BUILTINS, MANY, NONE, ONE, REFUSED, SCRIPT_ATTRIBUTES
 from skills.trees.subtrees import Definition, Library, Scope, Source
 
 MAX_BUILT = 5000  # nodes of a tree, its subtrees expanded (insert.yaml has 9; 100 uses of 40: 4000)
@@ -98,6 +96,9 @@ def _node(raw, src: Source, scope: Scope, siblings: set[str], prefix: str, walk:
     name, given, dotted = claim_name(e, f, siblings, walk.named, prefix, scope)
     where = node_label(kind, name)
     values = {k: v for k, v in e.attrs.items() if k != "name"}
+    for key, (_, at) in values.items():
+        if key in SCRIPT_ATTRIBUTES:
+            raise f.error(at, f"{where}: BT.CPP's '{key}' is not offered: {REFUSED['Script']}")
     check_keys(kind, {k: at for k, (_, at) in values.items()}, f, where, "")
     named = {"name": given} if given is not None else {}
     count = len(e.children)
@@ -106,17 +107,42 @@ def _node(raw, src: Source, scope: Scope, siblings: set[str], prefix: str, walk:
         if count:
             raise f.error(line, f"{where}: a {kind} has no children")
         return ET.Element(kind, {**named, **ports})
-    kwargs = arguments(kind, values, line, f, where)
-    if kind in DECORATORS and count != 1:
+    builtin = BUILTINS[kind]
+    if builtin.children == NONE and count:
+        raise f.error(line, f"{where}: a {kind} has no children")
+    if builtin.children == ONE and count != 1:
         raise f.error(line, f"{where}: a decorator takes exactly one child, got {count}")
-    if not count:
+    if builtin.children == MANY and not count:
         raise f.error(line, f"{where}: needs child nodes")
+    kwargs = arguments(kind, values, line, f, where, count)
     texts = {k: str(v).lower() if isinstance(v, bool) else str(v) for k, v in kwargs.items()}
     element = ET.Element(kind, {**named, **texts})
     inner = dotted if given is not None else prefix
     names: set[str] = set()
     element.extend([_node(c, src, scope, names, inner, walk) for c in e.children])
+    if kind == "Parallel":
+        _one_arm(element, e.children, src, where)
     return element
+
+
+def _one_arm(element: ET.Element, raw: list, src: Source, where: str) -> None:
+    """Refuse a Parallel two of whose children command the arm: they would take turns."""
+    moving = []
+    for child, flat in zip(raw, element, strict=True):
+        motions = [
+            n.tag for n in flat.iter() if n.tag in NODE_TYPES and NODE_TYPES[n.tag].MOVES_ARM
+        ]
+        if motions:
+            moving.append((child, motions[0]))
+    if len(moving) > 1:
+        (_, first), (second_raw, second) = moving[:2]
+        line = src.read(second_raw).line
+        raise src.file.error(
+            line,
+            f"{where}: its children both command the arm ({first} and {second}): a "
+            "Parallel ticks them in turn, and each would override the other's motion; at most "
+            "one child of a Parallel may move the arm (the others check, as IsInserted does)",
+        )
 
 
 def _instance(e, src: Source, scope: Scope, siblings: set[str], prefix: str, walk: _Walk):
@@ -168,8 +194,6 @@ def behaviours(element: ET.Element, prefix: str = "") -> py_trees.behaviour.Beha
         return node
     inner = dotted if name is not None else prefix
     children = [behaviours(c, inner) for c in element]
-    if kind in DECORATORS:
-        counts = {k: int(v) for k, v in values.items()}
-        return DECORATORS[kind](name=dotted, child=children[0], **counts)
-    memory = values["memory"] == "true"
-    return COMPOSITES[kind](name=dotted, children=children, memory=memory)
+    builtin = BUILTINS[kind]
+    args = {k: (v == "true" if builtin.args[k].type is bool else int(v)) for k, v in values.items()}
+    return builtin.build(dotted, children, **args)

@@ -5,9 +5,7 @@ attributes with their lines, children) by its own reader; :mod:`skills.trees.bui
 checking each one here (type, name, ports, arguments), so an error names the file, the line and
 the valid choices whichever format a tree is written in.
 
-py_trees' ``Timeout`` decorator is not offered: it measures wall-clock time, which in a
-simulation running many times faster than real time means nothing. Each node takes a
-``timeout`` in robot time instead.
+The controls and decorators are BT.CPP's built-ins, built as py_trees' (:mod:`.controls`).
 """
 
 from __future__ import annotations
@@ -19,48 +17,27 @@ import re
 import typing
 from pathlib import Path
 
-import py_trees
-from py_trees.parsers.behaviour_tree_xml import XMLParserError
 from py_trees.ports import CONST_PREFIX, DOT_REPLACEMENT
 from py_trees.ports_utils import convert_str_to_type
 
 from skills.errors import ConfigError
 from skills.nodes import NODE_TYPES
+from skills.trees.controls import BUILTINS, MANY, ONE, REFUSED
 
-COMPOSITES = {
-    "Sequence": py_trees.composites.Sequence,
-    "Selector": py_trees.composites.Selector,
-    "Fallback": py_trees.composites.Selector,
-}
-DECORATORS = {"Retry": py_trees.decorators.Retry, "Inverter": py_trees.decorators.Inverter}
-DECORATOR_ARGS = {"Retry": {"num_failures": int}, "Inverter": {}}
+# the built-ins by the children they take (BT.CPP's names and py_trees' own, .controls)
+COMPOSITES = [k for k, b in BUILTINS.items() if b.children == MANY]
+DECORATORS = [k for k, b in BUILTINS.items() if b.children == ONE]
 KEY = re.compile(r"^\{([A-Za-z_][A-Za-z0-9_]*(?:/[A-Za-z_][A-Za-z0-9_]*)*)\}$")
 UUID = re.compile(r"_[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}$")
 _LITERAL_TYPES = (str, bool, int, float)
 SUBTREE = "SubTree"
-_NOT_OFFERED = {
-    "Timeout": "py_trees' Timeout counts wall-clock time; every node takes a 'timeout' in "
-    "robot time",
-}
 
-# what py_trees' parser raises, documented or not (NotImplementedError is a RuntimeError,
-# ElementTree's ParseError a SyntaxError)
-PARSER_ERRORS = (
-    ValueError,
-    LookupError,
-    TypeError,
-    RuntimeError,
-    AssertionError,
-    SyntaxError,
-    XMLParserError,
-)
-LOG = py_trees.logging.Logger("trees")
 Values = dict[str, tuple[str, int]]  # key -> (text, line) of a node's ports or arguments
 
 
 def node_types() -> list[str]:
     """Return every type a tree may use."""
-    return [*COMPOSITES, *DECORATORS, SUBTREE, *NODE_TYPES]
+    return [*BUILTINS, SUBTREE, *NODE_TYPES]
 
 
 class File:
@@ -83,9 +60,10 @@ def choices(word: str, valid: list[str]) -> str:
 
 
 def check_kind(kind: str, line: int, f: File) -> None:
+    if kind in REFUSED:
+        raise f.error(line, f"BT.CPP's '{kind}' is not offered: {REFUSED[kind]}")
     if kind not in node_types():
-        why = f" ({_NOT_OFFERED[kind]})" if kind in _NOT_OFFERED else ""
-        raise f.error(line, f"unknown node type '{kind}'{why}{choices(kind, node_types())}")
+        raise f.error(line, f"unknown node type '{kind}'{choices(kind, node_types())}")
 
 
 def _check_name(name: str, line: int, f: File) -> None:
@@ -187,29 +165,43 @@ def leaf(kind: str, values: Values, line: int, f: File, where: str, scope) -> di
     return ports
 
 
-def arguments(kind: str, values: Values, line: int, f: File, where: str) -> dict:
-    """Check a composite's or decorator's arguments; return its constructor's keywords."""
-    kwargs = {"memory": True} if kind in COMPOSITES else {}
-    if kind in COMPOSITES and "memory" in values:
-        text, at = values["memory"]
-        if text.strip().lower() not in ("true", "false"):
-            raise f.error(at, f"{where}: memory must be true or false, got '{text}'")
-        kwargs["memory"] = text.strip().lower() == "true"
-    for arg in DECORATOR_ARGS.get(kind, {}):  # each a count of tries
-        if arg not in values:
-            raise f.error(line, f"{where}: needs '{arg}' (a whole number > 0)")
-        text, at = values[arg]
-        if not re.fullmatch(r"\s*[0-9]+\s*", text) or int(text) < 1:
-            raise f.error(at, f"{where}: {arg} must be a whole number > 0, got '{text}'")
-        kwargs[arg] = int(text)
+def arguments(kind: str, values: Values, line: int, f: File, where: str, count: int) -> dict:
+    """Check a built-in's arguments (:data:`.controls.BUILTINS`), for ``count`` children;
+    return its builder's keywords, each of its type."""
+    builtin, kwargs = BUILTINS[kind], {}
+    for name, arg in builtin.args.items():
+        if name not in values:
+            if arg.default is None:
+                raise f.error(line, f"{where}: needs '{name}' ({arg.description})")
+            kwargs[name] = arg.default
+            continue
+        text, at = values[name]
+        kwargs[name] = _argument(text, arg, at, f, f"{where}: {name}")
+    why = builtin.refuse(kwargs, count)
+    if why:
+        raise f.error(line, f"{where}: {why}")
     return kwargs
+
+
+def _argument(text: str, arg, line: int, f: File, what: str):
+    if arg.type is bool:
+        if text.strip().lower() not in ("true", "false"):
+            raise f.error(line, f"{what} must be true or false, got '{text}'")
+        return text.strip().lower() == "true"
+    least = f"a whole number >= {arg.low}" + (" or -1 (for ever)" if arg.endless else "")
+    if not re.fullmatch(r"\s*-?[0-9]+\s*", text):
+        raise f.error(line, f"{what} must be {least}, got '{text}'")
+    value = int(text)
+    if value < arg.low and not (arg.endless and value == -1):
+        raise f.error(line, f"{what} must be {least}, got '{text}'")
+    return value
 
 
 def _allowed(kind: str) -> list[str]:
     """Return the keys a node of ``kind`` takes besides its name and children."""
     if kind in NODE_TYPES:
         return [*NODE_TYPES[kind].input_ports(), *NODE_TYPES[kind].output_ports()]
-    return ["memory"] if kind in COMPOSITES else list(DECORATOR_ARGS[kind])
+    return list(BUILTINS[kind].args)
 
 
 def check_keys(kind: str, lines: dict[str, int], f: File, where: str, child: str) -> None:

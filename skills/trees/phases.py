@@ -64,9 +64,12 @@ def structure(root: py_trees.behaviour.Behaviour) -> tuple:
         memory = getattr(root, "memory", None)
         return (kind, base, memory, tuple(structure(c) for c in root.children))
     if isinstance(root, py_trees.decorators.Decorator):
-        extra = getattr(root, "num_failures", None)
+        counts = ("num_failures", "num_success", "duration", "delay")
+        extra = next((getattr(root, k) for k in counts if hasattr(root, k)), None)
         return (type(root).__name__, base, extra, (structure(root.decorated),))
-    client = root.blackboard_client
+    client = getattr(root, "blackboard_client", None)
+    if client is None:  # a built-in leaf (AlwaysSuccess, Sleep): no ports
+        return (type(root).__name__, base, ())
     wiring = []
     for port in sorted({*root.input_ports(), *root.output_ports()}):
         target = client.remappings.get(client.absolute_name(port), "")

@@ -1,10 +1,15 @@
 """BehaviorTree.CPP XML trees (Groot2's format) to the same py_trees tree as the YAML ones.
 
 A file holds ``<BehaviorTree ID=...>`` elements, any of which a ``<SubTree ID=...>`` may use, and
-``<include path=...>`` elements that bring in the trees of other files. The tree to run is checked
-and its subtrees expanded as a YAML tree is (:mod:`skills.trees.build`), then built by py_trees'
-own XML parser (``py_trees.parsers.behaviour_tree_xml``), so both formats fail alike and build
-alike.
+``<include path=...>`` elements that bring in the trees of other files. A node is written by its
+type (``<MoveToPose .../>``) or, as BT.CPP also reads it, by its model's tag and an ``ID``
+(``<Action ID="MoveToPose" .../>``, ``Condition``, ``Control``, ``Decorator``). The tree to run
+is checked, its subtrees expanded and built as a YAML tree is (:mod:`skills.trees.build`), so
+both formats fail alike and build alike.
+
+py_trees' own BT.CPP parser (``py_trees.parsers.behaviour_tree_xml``) is not used: it knows
+neither BT.CPP's reactive controls nor a timeout in robot time, and it takes missing ports,
+output literals and bad arguments with a warning, where a tree file here fails with its line.
 """
 
 from __future__ import annotations
@@ -15,16 +20,17 @@ from pathlib import Path
 from xml.parsers import expat
 
 import py_trees
-from py_trees.parsers.behaviour_tree_xml import build_tree_from_xml
 
 from skills.config import MAX_DEPTH, MAX_NODES, read_input
 from skills.errors import ConfigError
 from skills.nodes import NODE_TYPES
-from skills.trees.build import check_tree
-from skills.trees.check import LOG, PARSER_ERRORS, Element, File, choices
+from skills.trees.build import behaviours, check_tree
+from skills.trees.check import Element, File, choices
+from skills.trees.controls import BUILTINS
 from skills.trees.subtrees import Definition, Library, Source
 
 ROOT_ELEMENTS = ["BehaviorTree", "TreeNodesModel", "include"]
+MODEL_TAGS = ("Action", "Condition", "Control", "Decorator")  # BT.CPP's explicit forms
 
 
 def _attribute_line(lines: list[str], start: int, name: str) -> int:
@@ -141,15 +147,35 @@ def _main_tree(root: Element, f: File, own: list[str], library: Library) -> str:
 
 
 def _source(f: File) -> Source:
-    return Source(f, lambda e: e, "ID")
+    return Source(f, lambda e: _explicit(e, f), "ID")
+
+
+def model_tag(kind: str) -> str:
+    """Return the TreeNodesModel tag of a node type: Action, Condition, Control or Decorator."""
+    return NODE_TYPES[kind].MODEL if kind in NODE_TYPES else BUILTINS[kind].model
+
+
+def _explicit(e: Element, f: File) -> Element:
+    """Read ``<Action ID="MoveToPose" .../>`` as ``<MoveToPose .../>`` (any model tag)."""
+    if e.tag not in MODEL_TAGS:
+        return e
+    if "ID" not in e.attrs:
+        raise f.error(e.line, f'<{e.tag}> needs an ID (the node type, as <{e.tag} ID="...">)')
+    kind, at = e.attrs["ID"]
+    if kind in BUILTINS or kind in NODE_TYPES:
+        tag = model_tag(kind)
+        if tag != e.tag:
+            raise f.error(
+                at,
+                f'<{e.tag} ID="{kind}">: {kind} is a{"n" * (tag[0] in "AE")} '
+                f'{tag}; write <{tag} ID="{kind}"> or <{kind}>',
+            )
+    attrs = {k: v for k, v in e.attrs.items() if k != "ID"}
+    return Element(kind, attrs, e.line, e.children)
 
 
 def load_xml_tree(path: str | Path) -> py_trees.behaviour.Behaviour:
-    """Build the tree of a BehaviorTree.CPP XML file with py_trees' parser.
-
-    The file is first checked as a YAML tree is (py_trees' parser takes more types and lets
-    missing ports, output literals and bad ``memory`` pass), and its subtrees expanded, so
-    both formats fail alike.
+    """Build the tree of a BehaviorTree.CPP XML file, checked and built as a YAML tree is.
 
     Args:
         path: the XML file; its ``main_tree_to_execute`` (or its only tree) is built.
@@ -171,40 +197,4 @@ def load_xml_tree(path: str | Path) -> py_trees.behaviour.Behaviour:
         flat = check_tree(top.root, top.source, library, main)
     except RecursionError:
         raise f.error(1, "the tree is nested too deeply") from None
-    logger = _ParseLogger()
-    try:
-        built = build_tree_from_xml(
-            flat, {}, dict(NODE_TYPES), {}, logger=logger, subtree_namespace="/"
-        )
-    except PARSER_ERRORS as exc:  # a backstop: the checks above give a line and the choices
-        raise top.source.file.error(
-            top.root.line, f"py_trees cannot build the tree: {exc}"
-        ) from None
-    logger.strict = False
-    return built
-
-
-class _ParseLogger:
-    """Raise on py_trees' warnings while parsing (a failed conversion is only a warning), then
-    forward them: the parsed nodes keep this logger for their port messages."""
-
-    def __init__(self):
-        self.strict = True
-
-    def _say(self, level: str, msg: str) -> None:
-        if self.strict and level in ("warning", "error"):
-            raise ValueError(msg)
-        if not self.strict:
-            getattr(LOG, level)(msg)
-
-    def debug(self, msg: str) -> None:
-        self._say("debug", msg)
-
-    def info(self, msg: str) -> None:
-        self._say("info", msg)
-
-    def warning(self, msg: str) -> None:
-        self._say("warning", msg)
-
-    def error(self, msg: str) -> None:
-        self._say("error", msg)
+    return behaviours(flat)

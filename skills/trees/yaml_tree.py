@@ -30,6 +30,7 @@ from skills.trees.check import (
     node_label,
     node_types,
 )
+from skills.trees.controls import BUILTINS, NONE
 from skills.trees.subtrees import Definition, Library, Source
 from skills.trees.xml_tree import load_xml_tree
 
@@ -81,6 +82,8 @@ def _yaml_element(node: yaml.Node, f: File) -> Element:
     check_kind(kind, _line(type_node), f)
     where = node_label(kind, _text(items["name"][1], f, "name") if "name" in items else None)
     key, other = ("child", "children") if kind in DECORATORS else ("children", "child")
+    if kind in BUILTINS and BUILTINS[kind].children == NONE:
+        key = other = ""
     if kind == SUBTREE:
         for extra in ("children", "child"):
             if extra in items:

@@ -20,6 +20,7 @@ COMMANDS = {
     "train": "train the residual Q-table in simulation",
     "evaluate": "the paper's studies (ablation, comparison)",
     "bench": "benchmarks: the 1 kHz loop, vision, the Franka backend, a soak",
+    "model": "the nodes' BehaviorTree.CPP model (TreeNodesModel) for Groot2, into XML trees",
 }
 
 
