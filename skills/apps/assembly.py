@@ -244,6 +244,7 @@ def run_assembly(
     slots: Slots | None = None,
     max_steps: int | None = None,
     cap: float = MAX_SIM_S,
+    groot: int | None = None,
 ) -> AssemblyResult:
     """Run an assembly tree once on a fresh simulated cell; write the run folder.
 
@@ -262,6 +263,7 @@ def run_assembly(
         max_steps: every slot's fine-insert step limit (the cells' ``rl.eval_max_steps``
             otherwise); the assembly study lifts it as the comparison study does.
         cap: the run's robot-time cap [s].
+        groot: serve the running tree to Groot2 on this port (``--groot``).
 
     Raises:
         SkillsError: bad tree, missing teach data or policy (the message says what to run).
@@ -309,6 +311,8 @@ def run_assembly(
                 truth=tracker.record,
                 on_tick=tracker.tick,
                 max_sim_s=cap,
+                replay=run_dir / "tree.btlog" if write else None,
+                groot=groot,
             )
         finally:
             if logs is not None:

@@ -17,6 +17,7 @@ NOT_SEATED = 1  # the run ended, and the robot does not judge the part seated
 BAD_INPUT = 2  # a bad argument or file: nothing moved, or nothing was written
 FAULT = 3  # a safety limit or a fault of the robot or the camera stopped a motion
 INTERRUPTED = 130  # Ctrl-C (what was written so far is complete)
+GROOT_PORT = 1667  # BT.CPP's Groot2Publisher's default port (its publisher socket: the next)
 
 
 def outcome_code(success: bool, fault: str) -> int:

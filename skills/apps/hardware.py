@@ -90,6 +90,7 @@ def run_on_franka(
     camera: str = "none",
     on_change: Callable | None = None,
     teach_dir: Path | None = None,
+    groot: int | None = None,
 ) -> HardwareResult:
     """Run the tree once on the Franka at ``host``; write the run folder.
 
@@ -99,6 +100,7 @@ def run_on_franka(
             without vision nodes, or ``motion_only``, can run).
         motion_only: run only the tree's motion nodes.
         teach_dir: the teach data to use (default: the cell's own).
+        groot: serve the running tree to Groot2 on this port (``--groot``).
 
     Raises:
         SkillsError: bad tree, missing teach data or policy, no robot or camera at the address.
@@ -118,7 +120,15 @@ def run_on_franka(
             setup = {"cell": cell, "rng": np.random.default_rng(0), "teach": teach}
             if table is not None:
                 setup["policy"] = table
-            result = run_tree(root, robot, setup, log=log, on_change=on_change)
+            result = run_tree(
+                root,
+                robot,
+                setup,
+                log=log,
+                on_change=on_change,
+                replay=run_dir / "tree.btlog",
+                groot=groot,
+            )
             timing = robot.timing()
             final = robot.state().pose_ee_in_base[:3, 3]
             priority = robot.priority

@@ -61,6 +61,7 @@ def run_insertion(
     moved: bool = True,
     teach_dir: Path | None = None,
     motion_only: bool = False,
+    groot: int | None = None,
 ) -> InsertionResult:
     """Run the tree once on a fresh simulated cell; write the run folder.
 
@@ -74,6 +75,7 @@ def run_insertion(
         moved: draw the board pose (else the board stays at its taught pose).
         teach_dir: the teach data to use (default: the cell's own).
         motion_only: run only the tree's motion nodes (:func:`skills.trees.motion_phases`).
+        groot: serve the running tree to Groot2 on this port (``--groot``).
 
     Raises:
         SkillsError: bad tree, missing teach data or policy (the message says what to run), or
@@ -105,7 +107,16 @@ def run_insertion(
 
         setup = {"cell": cell, "rng": rng, "teach": teach, "policy": table}
         try:
-            result = run_tree(root, robot, setup, log=log, on_change=on_change, truth=truth)
+            result = run_tree(
+                root,
+                robot,
+                setup,
+                log=log,
+                on_change=on_change,
+                truth=truth,
+                replay=run_dir / "tree.btlog",
+                groot=groot,
+            )
         finally:
             log.close()
         final = robot.truth()

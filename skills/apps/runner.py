@@ -144,6 +144,8 @@ def run_tree(
     on_change: Callable[[py_trees.behaviour.Behaviour], None] | None = None,
     truth: Callable[[], dict] | None = None,
     on_tick: Callable[[], None] | None = None,
+    replay: Path | None = None,
+    groot: int | None = None,
 ) -> RunResult:
     """Tick ``root`` until it ends, advancing ``robot`` by ``period`` between ticks.
 
@@ -157,9 +159,50 @@ def run_tree(
         on_change: called with the root whenever a node's status changes.
         truth: simulator ground truth for the log (scoring only; never given to the nodes).
         on_tick: called after every tick, log or not (a simulated run's scoring).
+        replay: write Groot2's replay log of the run here (``tree.btlog``,
+            :class:`skills.apps.groot.ReplayLog`).
+        groot: serve the running tree to Groot2 on this port
+            (:class:`skills.apps.groot.Groot2Publisher`).
     """
     tree = py_trees.trees.BehaviourTree(root)
     tree.setup(timeout=py_trees.common.Duration.INFINITE, robot=robot, **setup)
+    watchers = _Watchers(root, robot.state().time, replay, groot)
+    try:
+        return _ticks(
+            tree, root, robot, period, max_sim_s, log, on_change, truth, on_tick, watchers
+        )
+    finally:
+        watchers.close()
+
+
+class _Watchers:
+    """What follows a run from outside, tick by tick: Groot2's replay log and live monitor."""
+
+    def __init__(self, root, t0: float, replay: Path | None, groot: int | None):
+        from skills.apps.groot import Groot2Publisher, ReplayLog
+
+        tree_id = root.name.rpartition(".")[2]
+        self.replay = ReplayLog(replay, root, t0, tree_id) if replay is not None else None
+        try:
+            self.live = Groot2Publisher(root, groot, tree_id) if groot is not None else None
+        except BaseException:
+            self.close()
+            raise
+
+    def tick(self, t: float) -> None:
+        if self.replay is not None:
+            self.replay.update(t)
+        if self.live is not None:
+            self.live.update()
+
+    def close(self) -> None:
+        for watcher in (self.replay, getattr(self, "live", None)):
+            if watcher is not None:
+                watcher.close()
+
+
+def _ticks(tree, root, robot, period, max_sim_s, log, on_change, truth, on_tick, watchers):
+    """run_tree's loop: tick, log and watch until the tree ends or the cap."""
     wall = time.perf_counter()
     start = robot.state().time
     meter = RunMeter(start)
@@ -175,6 +218,7 @@ def run_tree(
         meter.tick(root, before, state.time, state.pose_ee_in_base[:3, 3], estimate)
         if on_tick is not None:
             on_tick()
+        watchers.tick(state.time)
         now = statuses(root)
         changed = {k: v for k, v in now.items() if last.get(k) != v}
         if changed and on_change is not None:

@@ -20,6 +20,8 @@ from py_trees.common import Status
 from skills.errors import SkillsError
 
 MANY, ONE, NONE = "many", "one", "none"  # children a node takes
+# [s] a wait is over this close to its end: robot time adds up 1 ms ticks in floating point
+TIME_EPS = 1e-6
 
 
 class Arg(typing.NamedTuple):
@@ -95,7 +97,7 @@ class RobotDelay(py_trees.decorators.Decorator):
     def tick(self):
         if self.status is not Status.RUNNING:
             self.initialise()
-        if _now(self) < self._until:
+        if _now(self) < self._until - TIME_EPS:
             self.feedback_message = f"waiting {self._until - _now(self):.3f} s of robot time"
             self.status = Status.RUNNING
             yield self
@@ -124,7 +126,7 @@ class RobotSleep(py_trees.behaviour.Behaviour):
 
     def update(self) -> Status:
         left = self._until - _now(self)
-        if left > 0.0:
+        if left > TIME_EPS:
             self.feedback_message = f"sleeping: {left:.3f} s of robot time left"
             return Status.RUNNING
         self.feedback_message = f"slept {self.duration:g} s"

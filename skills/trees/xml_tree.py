@@ -31,6 +31,7 @@ from skills.trees.subtrees import Definition, Library, Source
 
 ROOT_ELEMENTS = ["BehaviorTree", "TreeNodesModel", "include"]
 MODEL_TAGS = ("Action", "Condition", "Control", "Decorator")  # BT.CPP's explicit forms
+METADATA = ("_uid", "_fullpath")
 
 
 def _attribute_line(lines: list[str], start: int, name: str) -> int:
@@ -104,7 +105,7 @@ def _library(root: Element, f: File, library: Library, read: set[Path]) -> list[
 
 def _tree_id(element: Element, f: File) -> str:
     for key, (_, at) in element.attrs.items():
-        if key != "ID":
+        if key not in ("ID", "_fullpath"):
             raise f.error(at, f"unknown attribute '{key}' on <BehaviorTree>; valid: ID")
     tree_id = element.attrs.get("ID", ("",))[0]
     if not tree_id:
@@ -157,6 +158,7 @@ def model_tag(kind: str) -> str:
 
 def _explicit(e: Element, f: File) -> Element:
     """Read ``<Action ID="MoveToPose" .../>`` as ``<MoveToPose .../>`` (any model tag)."""
+    e = _without_metadata(e)
     if e.tag not in MODEL_TAGS:
         return e
     if "ID" not in e.attrs:
@@ -172,6 +174,15 @@ def _explicit(e: Element, f: File) -> Element:
             )
     attrs = {k: v for k, v in e.attrs.items() if k != "ID"}
     return Element(kind, attrs, e.line, e.children)
+
+
+def _without_metadata(e: Element) -> Element:
+    """Drop what BT.CPP writes of a running tree (``WriteTreeToXML``): a node's ``_uid`` and an
+    instance's ``_fullpath``, so a tree sent to Groot2 or kept in a replay log loads again (one
+    without subtrees: their instances' private keys, ``{place-2/steps}``, cannot be written)."""
+    if not any(k in METADATA for k in e.attrs):
+        return e
+    return e._replace(attrs={k: v for k, v in e.attrs.items() if k not in METADATA})
 
 
 def load_xml_tree(path: str | Path) -> py_trees.behaviour.Behaviour:

@@ -12,7 +12,21 @@ import json
 import sys
 from pathlib import Path
 
-from skills.apps.cli import add_robot_options, check_robot_options, non_negative_int, outcome_code
+from skills.apps.cli import (
+    GROOT_PORT,
+    add_robot_options,
+    check_robot_options,
+    non_negative_int,
+    outcome_code,
+)
+
+
+def port_number(text: str) -> int:
+    """argparse type: a TCP port for Groot2 (and the next one)."""
+    value = non_negative_int(text)
+    if not 1024 <= value <= 65534:
+        raise argparse.ArgumentTypeError(f"must be a port within 1024 and 65534, got {value}")
+    return value
 
 
 def _args(argv, prog=None):
@@ -58,9 +72,20 @@ def _args(argv, prog=None):
         "first runs on a real cell go slowly",
     )
     parser.add_argument(
+        "--groot",
+        nargs="?",
+        type=port_number,
+        const=GROOT_PORT,
+        metavar="PORT",
+        help=f"serve the running tree to Groot2's monitor (BT.CPP's protocol) on PORT "
+        f"(default {GROOT_PORT}) and PORT + 1; needs the groot extra",
+    )
+    parser.add_argument(
         "--json", action="store_true", help="print one JSON object as the last line"
     )
     args = parser.parse_args(argv)
+    if args.groot is not None and args.demo:
+        parser.error("--groot watches a tree; --demo runs none")
     if (args.tree is None) == (args.demo is None):
         parser.error("give a tree file or --demo robot (one of them)")
     check_robot_options(parser, args)
@@ -154,6 +179,7 @@ def _franka(cell, args) -> int:
             camera=args.camera,
             on_change=show,
             teach_dir=args.teach,
+            groot=args.groot,
         )
     except SkillsError as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -168,7 +194,7 @@ def _franka(cell, args) -> int:
         f"{result.client_us_median:.0f} us median, {result.client_us_p99:.0f} us p99; "
         f"priority {result.priority}"
     )
-    print(f"run folder: {result.run_dir} (log.jsonl, wrench.png, tree.png, summary.json)")
+    print(f"run folder: {result.run_dir} (log.jsonl, tree.btlog, wrench.png, tree.png, summary.json)")
     if args.json:
         from dataclasses import asdict
 
@@ -193,6 +219,7 @@ def _tree(cell, args) -> int:
             moved=not args.fixed_board,
             teach_dir=args.teach,
             motion_only=args.motion_only,
+            groot=args.groot,
         )
     except SkillsError as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -204,7 +231,7 @@ def _tree(cell, args) -> int:
             f"MOTION PHASES {'DONE' if result.success else 'FAILED'}: {result.message}; "
             f"{result.sim_s:.1f} s simulated in {result.wall_s:.1f} s"
         )
-        print(f"run folder: {result.run_dir} (log.jsonl, wrench.png, tree.png, summary.json)")
+        print(f"run folder: {result.run_dir} (log.jsonl, tree.btlog, wrench.png, tree.png, summary.json)")
         return outcome_code(result.success, result.fault)
     from skills.trees import NO_VERDICT
 
@@ -224,7 +251,7 @@ def _tree(cell, args) -> int:
     if result.fault:
         print(f"stopped by: {result.fault}")
     print(f"policy: {result.policy}")
-    print(f"run folder: {result.run_dir} (log.jsonl, wrench.png, tree.png, summary.json)")
+    print(f"run folder: {result.run_dir} (log.jsonl, tree.btlog, wrench.png, tree.png, summary.json)")
     if args.json:
         keys = (
             "success",
@@ -279,8 +306,7 @@ def _assembly(path, args) -> int:
             name, _, slot = setting.partition("=")
             if name not in ASSEMBLY_FAULTS:
                 raise SkillsError(
-                    f"--fault {setting}: an assembly takes {' and '.join(ASSEMBLY_FAULTS)}"
-                    " (=SLOT)"
+                    f"--fault {setting}: an assembly takes {' and '.join(ASSEMBLY_FAULTS)} (=SLOT)"
                 )
             if slot not in assembly.slots:
                 raise SkillsError(
@@ -303,6 +329,7 @@ def _assembly(path, args) -> int:
             teach_dir=args.teach,
             empty=tuple(faults["empty_pocket"]),
             drop=(faults["dropped_part"] or [""])[0],
+            groot=args.groot,
         )
     except SkillsError as exc:
         print(f"error: {exc}", file=sys.stderr)
