@@ -132,6 +132,6 @@ def test_a_speed_outside_its_range_is_a_usage_error(speed, capsys):
     from skills.apps.commands.run import main as run_main
 
     with pytest.raises(SystemExit) as exit_:
-        run_main(["trees/insert.yaml", "--speed", speed])
+        run_main(["trees/insert.yaml", "--cell", "ram", "--speed", speed])
     assert exit_.value.code == 2
     assert "--speed must be within 0.1 and 1" in capsys.readouterr().err

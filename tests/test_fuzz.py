@@ -305,16 +305,24 @@ def test_every_tool_answers_a_junk_cell_file_with_one_line_and_exit_2(content):
 @pytest.mark.parametrize(
     ("name", "argv", "says"),
     [
-        ("run", ["trees/none.yaml"], "trees/none.yaml: no such file, and no shipped tree"),
+        (
+            "run",
+            ["--cell", "ram", "trees/none.yaml"],
+            "trees/none.yaml: no such file, and no shipped tree",
+        ),
         (
             "run",
             ["trees/insert.yaml", "--cell", "cells/none.yaml"],
             "cells/none.yaml: no such file",
         ),
-        ("run", ["trees/insert.yaml", "--policy", "none.json"], "tools/train.py"),
-        ("run", ["trees/insert.yaml", "--teach", "nowhere"], "tools/teach.py"),
-        ("run", ["trees/insert.yaml", "--seed", "-1"], "must be >= 0"),
-        ("run", ["trees/insert.yaml", "--bogus"], "unrecognized arguments: --bogus"),
+        ("run", ["--cell", "ram", "trees/insert.yaml", "--policy", "none.json"], "tools/train.py"),
+        ("run", ["--cell", "ram", "trees/insert.yaml", "--teach", "nowhere"], "tools/teach.py"),
+        ("run", ["--cell", "ram", "trees/insert.yaml", "--seed", "-1"], "must be >= 0"),
+        (
+            "run",
+            ["--cell", "ram", "trees/insert.yaml", "--bogus"],
+            "unrecognized arguments: --bogus",
+        ),
         ("teach", ["--cell", "cells/ram.yaml"], "pass --force to replace it"),
         ("calibrate", ["--cell", "cells/none.yaml"], "cells/none.yaml: no such file"),
         ("calibrate", ["--cell", "cells/ram.yaml", "--poses", "11"], "at least 12"),

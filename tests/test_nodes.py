@@ -282,6 +282,22 @@ def test_is_inserted_reads_the_fine_insert_verdict(ram_cell, ram_robot, inserted
 
 
 @pytest.mark.sim
+@pytest.mark.parametrize(
+    ("ports", "said"),
+    [
+        ({"inserted": "{inserted}"}, "no node wrote 'inserted'"),
+        ({}, "its 'inserted' port is not wired"),
+    ],
+    ids=["key-never-written", "port-left-out"],
+)
+def test_is_inserted_without_a_verdict_says_so_not_not_seated(ram_cell, ram_robot, ports, said):
+    node = make(IsInserted, **ports)
+    assert run(node, ram_robot, cell=ram_cell) is Status.FAILURE
+    assert said in node.feedback_message and "not seated" not in node.feedback_message
+    assert "--check" in node.feedback_message
+
+
+@pytest.mark.sim
 def test_teach_capture_records_the_frame_and_pose(ram_cell, ram_robot):
     ram_robot.reset_to_pose(taught_pose("global_view", ram_cell, None))
     node = make(TeachCapture, view="global", frame="{frame}")

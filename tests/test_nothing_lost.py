@@ -78,7 +78,8 @@ def test_training_killed_with_sigkill_resumes_to_the_uninterrupted_policy(ram_ce
 def test_a_run_log_is_readable_up_to_the_moment_its_run_was_killed(tmp_path):
     from skills.apps.plots import read_log
 
-    proc = _start(["tools/run.py", "trees/insert.yaml", "--quiet", "--runs", str(tmp_path)])
+    argv = ["tools/run.py", "insert", "--cell", "ram", "--quiet", "--runs", str(tmp_path)]
+    proc = _start(argv)
 
     def logged() -> list[Path]:
         return list(tmp_path.glob("*/log.jsonl"))

@@ -27,9 +27,10 @@ def _exit_code(main, argv) -> int:
 @pytest.mark.parametrize(
     ("tool", "argv", "says"),
     [
-        ("run", ["trees/insert.yaml", "--robot", "franka"], "--robot franka needs --host"),
-        ("run", ["trees/insert.yaml", "--host", "127.0.0.1"], "--host is for --robot franka"),
-        ("run", ["--demo", "robot", "--robot", "franka", "--host", "h"], "simulation only"),
+        ("run", ["insert", "--cell", "ram", "--robot", "franka"], "--robot franka needs --host"),
+        ("run", ["insert", "--cell", "ram", "--host", "127.0.0.1"], "--host is for --robot franka"),
+        ("run", ["--demo", "robot", "--cell", "ram", "--robot", "franka", "--host", "h"],
+         "simulation only"),
         ("teach", ["--cell", "cells/ram.yaml", "--robot", "franka"], "needs --host"),
         ("bench", ["vision", "--host", "127.0.0.1"], "only franka takes --host"),
     ],
@@ -48,8 +49,8 @@ def test_no_robot_at_the_address_is_one_error_line(capsys, monkeypatch, tmp_path
     monkeypatch.chdir(ROOT)
     host = free_address()  # nothing serves there
     runs = tmp_path / "runs"  # not the clone's runs/: a test leaves nothing in the clone
-    argv = ["trees/insert.yaml", "--robot", "franka", "--host", host, "--motion-only", "--quiet",
-            "--runs", str(runs)]
+    argv = ["trees/insert.yaml", "--cell", "ram", "--robot", "franka", "--host", host,
+            "--motion-only", "--quiet", "--runs", str(runs)]
     assert _tool("run")(argv) == 2
     err = _errors(capsys)
     assert len(err) == 1

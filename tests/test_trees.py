@@ -245,7 +245,7 @@ YAML_ERRORS = [
     ),
     pytest.param(
         leaf("    - type: SequenceWithMemory  # <-\n"),
-        ["BT.CPP's 'SequenceWithMemory' is not offered", "resumes at a failed child", "use Sequence"],
+        ["BT.CPP's 'SequenceWithMemory' is not offered", "resumes at a failed", "use Sequence"],
         id="refused-builtin",
     ),
     pytest.param(
@@ -591,7 +591,9 @@ XML_ERRORS = [
         id="timeout-in-msec",
     ),
     pytest.param(
-        xml_tree('<IfThenElse> <!-- <- -->\n<Retreat name="a"/><Retreat name="b"/>\n</IfThenElse>\n'),
+        xml_tree(
+            '<IfThenElse> <!-- <- -->\n<Retreat name="a"/><Retreat name="b"/>\n</IfThenElse>\n'
+        ),
         ["BT.CPP's 'IfThenElse' is not offered", "write Fallback of (Sequence"],
         id="refused-control",
     ),

@@ -265,7 +265,7 @@ tree:
   name: board
   children:
     - {type: SubTree, id: place, name: a, slot: 0.01}
-    - {type: SubTree, id: grip, name: b, force: 0.5}
+    - {type: SubTree, id: grip, name: b, force: 0.05}
 """,
         "parts/place.yaml": """description: one part
 subtrees:
@@ -275,7 +275,7 @@ tree:
   name: place
   children:
     - {type: Retreat, name: pick, distance: "{slot}"}
-    - {type: SubTree, id: grip, force: 0.2}
+    - {type: SubTree, id: grip, force: 0.02}
 """,
         "parts/grip.yaml": 'tree: {type: Retreat, name: close, distance: "{force}"}\n',
     },
@@ -285,7 +285,7 @@ tree:
 <BehaviorTree ID="t">
   <Sequence name="board">
     <SubTree ID="place" name="a" slot="0.01"/>
-    <SubTree ID="grip" name="b" force="0.5"/>
+    <SubTree ID="grip" name="b" force="0.05"/>
   </Sequence>
 </BehaviorTree>
 </root>
@@ -295,7 +295,7 @@ tree:
 <BehaviorTree ID="place">
   <Sequence name="place">
     <Retreat name="pick" distance="{slot}"/>
-    <SubTree ID="grip" force="0.2"/>
+    <SubTree ID="grip" force="0.02"/>
   </Sequence>
 </BehaviorTree>
 </root>
@@ -311,8 +311,8 @@ tree:
 def test_subtrees_from_other_files_with_their_own_subtrees(tmp_path):
     yaml_root = _load(tmp_path / "y", FROM_FILES["yaml"], "t.yaml")
     nodes = _nodes(yaml_root)
-    assert nodes["a/grip/close"].get_input("distance") == 0.2
-    assert nodes["b/close"].get_input("distance") == 0.5
+    assert nodes["a/grip/close"].get_input("distance") == 0.02
+    assert nodes["b/close"].get_input("distance") == 0.05
     yaml_tree = structure(yaml_root)
     assert yaml_tree == structure(_load(tmp_path / "x", FROM_FILES["xml"], "t.xml"))
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import py_trees
 
+from skills.trees.export import element
+
 SYMBOLS = {"SUCCESS": "✓", "FAILURE": "✕", "RUNNING": "*", "INVALID": "-"}
 
 
@@ -12,7 +14,7 @@ def tree_text(root: py_trees.behaviour.Behaviour) -> str:
     lines: list[str] = []
 
     def walk(node, depth: int) -> None:
-        kind = type(node).__name__
+        kind = element(node)[0]  # BT.CPP's name, as Groot2 shows it
         name = node.name.rpartition(".")[2]
         line = f"{'    ' * depth}[{SYMBOLS.get(node.status.value, '?')}] {name} ({kind})"
         if node.feedback_message and node.status.value != "INVALID":

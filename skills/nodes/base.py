@@ -128,6 +128,15 @@ class SkillNode(BehaviourWithPorts):
                 )
         return value
 
+    def unwritten(self, port: str) -> str | None:
+        """Return the key ``port`` is wired to if no node has written it yet, "" if the tree
+        wires it to no key (left out, or a literal), None if it has a value."""
+        client = self.blackboard_client
+        target = client.remappings.get(client.absolute_name(port), "")
+        if not target or target.endswith("__const") or str(self.id) in target:
+            return None if target.endswith("__const") else ""
+        return None if py_trees.blackboard.Blackboard.exists(target) else target.lstrip("/")
+
     def _label(self) -> str:
         return f"{self.name.rpartition('.')[2]} ({type(self).__name__})"
 

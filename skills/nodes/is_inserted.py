@@ -27,6 +27,18 @@ class IsInserted(SkillNode):
 
     def update(self) -> Status:
         """Check the flag."""
+        missing = self.unwritten("inserted")
+        if missing is not None:
+            return self.fail(
+                "no verdict to check: "
+                + (
+                    f"no node wrote '{missing}' (a fine insert's 'inserted' output left out of "
+                    "the tree, or the key spelt otherwise there)"
+                    if missing
+                    else "its 'inserted' port is not wired to the fine insert's output key"
+                )
+                + "; the part was not judged. Check the tree: tools/run.py TREE --check"
+            )
         depth = self.get_input("depth") * 1000
         if self.get_input("inserted"):
             self.feedback_message = f"seated ({depth:.1f} mm)"

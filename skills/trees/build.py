@@ -8,6 +8,7 @@ tree of that, for both formats: a YAML and an XML file with the same text make t
 
 from __future__ import annotations
 
+import typing
 import xml.etree.ElementTree as ET
 
 import py_trees
@@ -31,6 +32,19 @@ from skills.trees.subtrees import Definition, Library, Scope, Source
 MAX_BUILT = 5000  # nodes of a tree, its subtrees expanded (insert.yaml has 9; 100 uses of 40: 4000)
 
 
+class KeyUse(typing.NamedTuple):
+    """A port wired to a blackboard key, where the tree file says so."""
+
+    key: str  # as built (a subtree instance's private key in its namespace)
+    written: str  # as the file writes it, without its braces
+    writes: bool  # an output port
+    node: str  # the node, as messages name it ("MoveToPose 'go'")
+    port: str
+    data_type: typing.Any  # the port's type
+    file: File
+    line: int
+
+
 class _Walk:
     """What the walks of one tree file share: its subtrees, those checked, the nodes so far (all
     walks together: unused subtrees are checked too, and must not multiply the cost); and what
@@ -40,6 +54,7 @@ class _Walk:
         self.library = library
         self.expanded: set[str] = set()  # subtrees checked (used, or on their own)
         self.nodes = 0
+        self.uses: list[KeyUse] | None = None  # the keys the tree's ports use, if recorded
         self.begin(None)
 
     def begin(self, tree_id: str | None) -> None:
@@ -62,7 +77,9 @@ class _Walk:
             )
 
 
-def check_tree(root, source: Source, library: Library, main_id: str | None = None) -> ET.Element:
+def check_tree(
+    root, source: Source, library: Library, main_id: str | None = None, uses: list | None = None
+) -> ET.Element:
     """Check a tree and every subtree it may use; return the tree, its subtrees expanded.
 
     Args:
@@ -71,13 +88,17 @@ def check_tree(root, source: Source, library: Library, main_id: str | None = Non
         library: every subtree, by id; those the tree does not use are checked on their own.
         main_id: the tree's own id, if it has one (an XML ``BehaviorTree``), so that a
             subtree using it is refused as a recursion.
+        uses: a list to append the tree's :class:`KeyUse` to, in file order (those of
+            subtrees the tree does not use are left out).
 
     Raises:
         ConfigError: at the file and line to edit.
     """
     walk = _Walk(library)
     walk.begin(main_id)
+    walk.uses = uses
     flat = _node(root, source, Scope(), set(), "", walk)
+    walk.uses = None
     for tree_id, definition in library.items():
         if tree_id not in walk.expanded:  # unused: still checked, as if used without remaps
             walk.begin(tree_id)
@@ -106,6 +127,8 @@ def _node(raw, src: Source, scope: Scope, siblings: set[str], prefix: str, walk:
         ports = leaf(kind, values, line, f, where, scope)
         if count:
             raise f.error(line, f"{where}: a {kind} has no children")
+        if walk.uses is not None:
+            _record(walk.uses, kind, where, ports, values, f)
         return ET.Element(kind, {**named, **ports})
     builtin = BUILTINS[kind]
     if builtin.children == NONE and count:
@@ -143,6 +166,19 @@ def _one_arm(element: ET.Element, raw: list, src: Source, where: str) -> None:
             "Parallel ticks them in turn, and each would override the other's motion; at most "
             "one child of a Parallel may move the arm (the others check, as IsInserted does)",
         )
+
+
+def _record(uses: list, kind: str, where: str, ports: dict, values: dict, f: File) -> None:
+    cls = NODE_TYPES[kind]
+    for port, text in ports.items():
+        if text.startswith("{"):  # a key (a literal holds no braces: parse_key)
+            writes = port in cls.output_ports()
+            info = (cls.output_ports() if writes else cls.input_ports())[port]
+            written, line = values[port]
+            use = KeyUse(
+                text[1:-1], written.strip()[1:-1], writes, where, port, info.data_type, f, line
+            )
+            uses.append(use)
 
 
 def _instance(e, src: Source, scope: Scope, siblings: set[str], prefix: str, walk: _Walk):

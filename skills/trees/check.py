@@ -138,7 +138,11 @@ def check_literal(cls, port: str, text: str, line: int, f: File, where: str, via
     port_type = cls.input_ports()[port].data_type
     if not _takes_literal(port_type):
         raise f.error(line, f"{what} takes a blackboard key like '{{{port}}}', not a value")
-    _literal(text, port_type, line, f, what)
+    value = _literal(text, port_type, line, f, what)
+    if port in cls.LIMITS and isinstance(value, (int, float)) and not isinstance(value, bool):
+        lo, hi = cls.LIMITS[port]  # a key's value is checked when the node reads it
+        if not lo <= value <= hi:
+            raise f.error(line, f"{what} must be in [{lo:g}, {hi:g}], got {text.strip()}")
 
 
 def leaf(kind: str, values: Values, line: int, f: File, where: str, scope) -> dict[str, str]:

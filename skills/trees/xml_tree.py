@@ -185,11 +185,12 @@ def _without_metadata(e: Element) -> Element:
     return e._replace(attrs={k: v for k, v in e.attrs.items() if k not in METADATA})
 
 
-def load_xml_tree(path: str | Path) -> py_trees.behaviour.Behaviour:
+def load_xml_tree(path: str | Path, uses: list | None = None) -> py_trees.behaviour.Behaviour:
     """Build the tree of a BehaviorTree.CPP XML file, checked and built as a YAML tree is.
 
     Args:
         path: the XML file; its ``main_tree_to_execute`` (or its only tree) is built.
+        uses: a list to append the tree's blackboard keys to (:class:`.build.KeyUse`).
 
     Returns:
         The root of the tree, as :func:`load_tree`.
@@ -205,7 +206,7 @@ def load_xml_tree(path: str | Path) -> py_trees.behaviour.Behaviour:
         _check_root(root, f)
         main = _main_tree(root, f, _library(root, f, library, {f.path.resolve()}), library)
         top = library[main]
-        flat = check_tree(top.root, top.source, library, main)
+        flat = check_tree(top.root, top.source, library, main, uses)
     except RecursionError:
         raise f.error(1, "the tree is nested too deeply") from None
     return behaviours(flat)

@@ -189,7 +189,7 @@ class _Files:
             self.add_subtrees(other, top)
 
 
-def load_tree(path: str | Path) -> py_trees.behaviour.Behaviour:
+def load_tree(path: str | Path, uses: list | None = None) -> py_trees.behaviour.Behaviour:
     """Build the py_trees tree of a YAML (``.yaml``) or BehaviorTree.CPP XML (``.xml``) file.
 
     Building reads the file (and those its subtrees come from) and nothing else, and needs no
@@ -197,6 +197,8 @@ def load_tree(path: str | Path) -> py_trees.behaviour.Behaviour:
 
     Args:
         path: the tree file.
+        uses: a list to append the tree's blackboard keys to, where each is written
+            (:class:`.build.KeyUse`; :mod:`.lint` reads them).
 
     Returns:
         The root of the tree, its ports set up; ``tree.setup(...)`` is still to be called.
@@ -206,12 +208,12 @@ def load_tree(path: str | Path) -> py_trees.behaviour.Behaviour:
     """
     path = Path(path)
     if path.suffix.lower() == ".xml":
-        return load_xml_tree(path)
+        return load_xml_tree(path, uses)
     f, top = _tree_file(path)
     files = _Files(Library())
     files.read[path.resolve()] = (f, top)
     try:
         files.add_subtrees(f, top)
-        return behaviours(check_tree(top["tree"][1], _source(f), files.library))
+        return behaviours(check_tree(top["tree"][1], _source(f), files.library, uses=uses))
     except RecursionError:
         raise f.error(1, "the tree is nested too deeply") from None

@@ -20,6 +20,8 @@ from skills.apps.cli import (
     outcome_code,
 )
 
+RUN_FILES = "log.jsonl, tree.btlog, wrench.png, tree.png, summary.json"  # a run folder's
+
 
 def port_number(text: str) -> int:
     """argparse type: a TCP port for Groot2 (and the next one)."""
@@ -33,7 +35,18 @@ def _args(argv, prog=None):
     parser = argparse.ArgumentParser(prog=prog, description=__doc__)
     parser.add_argument("tree", nargs="?", type=Path, help="tree file (.yaml or .xml)")
     parser.add_argument("--demo", choices=["robot"], help="robot: the open-loop robot demo")
-    parser.add_argument("--cell", type=Path, default=Path("cells/ram.yaml"), help="cell YAML file")
+    parser.add_argument(
+        "--cell",
+        type=Path,
+        help="the cell: a YAML file, or a shipped cell's name (ram, ssd, pcie, assembly); "
+        "required but with --check",
+    )
+    parser.add_argument(
+        "--check",
+        action="store_true",
+        help="check the tree without a robot: load it, check its blackboard keys, draw it; "
+        "with --cell, also what its nodes need of the cell (exit 2 on a problem)",
+    )
     parser.add_argument(
         "--seed", type=non_negative_int, default=0, help="seed of every random draw"
     )
@@ -84,6 +97,10 @@ def _args(argv, prog=None):
         "--json", action="store_true", help="print one JSON object as the last line"
     )
     args = parser.parse_args(argv)
+    if args.check and (args.tree is None or args.demo):
+        parser.error("--check checks a tree file: give one (and no --demo)")
+    if args.cell is None and not args.check:
+        parser.error("--cell is required: a cell file, or a shipped cell's name (ram, ssd, pcie)")
     if args.groot is not None and args.demo:
         parser.error("--groot watches a tree; --demo runs none")
     if (args.tree is None) == (args.demo is None):
@@ -104,6 +121,8 @@ def main(argv=None, prog: str | None = None) -> int:
     # without loading MuJoCo and numba
     from skills.apps.cli import assembly_path, load_cell_or_report, note_first_compile
 
+    if args.check:
+        return _check(args)
     found = assembly_path(args.cell)
     if found is not None:
         return _assembly(found, args)
@@ -131,11 +150,85 @@ def main(argv=None, prog: str | None = None) -> int:
             print(f"error: {exc}", file=sys.stderr)
             return 2
     note_first_compile(real_arm=args.robot == "franka")
+    if args.tree is not None and _key_warnings(args.tree):
+        return 2
     if args.demo:
         return _demo(cell, args)
     if args.robot == "franka":
         return _franka(cell, args)
     return _tree(cell, args)
+
+
+def _check(args) -> int:
+    """``--check``: the tree checked and drawn without a robot; 2 if anything is wrong."""
+    from skills import resources
+    from skills.apps.cli import assembly_path, load_cell_or_report
+    from skills.apps.display import tree_text
+    from skills.errors import SkillsError
+    from skills.trees.lint import check_file
+
+    try:
+        path = resources.find("trees", args.tree)
+        root, problems, notes = check_file(path)
+    except SkillsError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    found = [str(p) for p in problems]
+    if args.cell is not None:
+        if assembly_path(args.cell) is not None:
+            found.append(f"{args.cell}: --check takes a part cell (an assembly: run it)")
+        else:
+            cell = load_cell_or_report(args.cell)  # an unreadable cell says why, on stderr
+            found += [f"{args.cell}: not a readable cell"] if cell is None else _needs(root, cell)
+    out = sys.stderr if args.json else sys.stdout
+    print(tree_text(root), file=out)
+    for note in notes:
+        print(f"note: {note}", file=out)
+    for problem in found:
+        print(f"problem: {problem}", file=out)
+    nodes = len(list(root.iterate()))
+    verdict = f"{len(found)} problem(s)" if found else "no problems"
+    print(f"{path}: {nodes} nodes; {verdict}, {len(notes)} note(s)", file=out)
+    if args.json:
+        report = {"tree": str(path), "ok": not found, "nodes": nodes, "problems": found}
+        print(json.dumps({**report, "notes": [str(n) for n in notes]}))
+    return 2 if found else 0
+
+
+def _key_warnings(tree) -> bool:
+    """Say, before a run, where the tree reads a key no node writes (``--check``'s problems):
+    the run goes on, those ports reading as if left out. True if the tree does not load."""
+    from skills.errors import SkillsError
+    from skills.trees.lint import check_file
+
+    try:
+        _, problems, _ = check_file(tree)
+    except SkillsError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return True
+    for problem in problems:
+        print(f"warning: {problem}", file=sys.stderr)
+    return False
+
+
+def _needs(root, cell) -> list[str]:
+    """What the tree's nodes need from the cell that it does not have (teach data, a policy)."""
+    from skills.errors import SkillsError
+    from skills.rl.qtable import choose_policy
+    from skills.teach_data import load_teach
+
+    needs = {n for node in root.iterate() for n in getattr(node, "NEEDS", ())}
+    found = []
+    for need, load in (
+        ("teach", lambda: load_teach(cell)),
+        ("policy", lambda: choose_policy(cell, None)),
+    ):
+        if need in needs:
+            try:
+                load()
+            except SkillsError as exc:
+                found.append(str(exc))
+    return found
 
 
 def slowed(cell, share: float):
@@ -194,7 +287,7 @@ def _franka(cell, args) -> int:
         f"{result.client_us_median:.0f} us median, {result.client_us_p99:.0f} us p99; "
         f"priority {result.priority}"
     )
-    print(f"run folder: {result.run_dir} (log.jsonl, tree.btlog, wrench.png, tree.png, summary.json)")
+    print(f"run folder: {result.run_dir} ({RUN_FILES})")
     if args.json:
         from dataclasses import asdict
 
@@ -231,7 +324,7 @@ def _tree(cell, args) -> int:
             f"MOTION PHASES {'DONE' if result.success else 'FAILED'}: {result.message}; "
             f"{result.sim_s:.1f} s simulated in {result.wall_s:.1f} s"
         )
-        print(f"run folder: {result.run_dir} (log.jsonl, tree.btlog, wrench.png, tree.png, summary.json)")
+        print(f"run folder: {result.run_dir} ({RUN_FILES})")
         return outcome_code(result.success, result.fault)
     from skills.trees import NO_VERDICT
 
@@ -251,7 +344,7 @@ def _tree(cell, args) -> int:
     if result.fault:
         print(f"stopped by: {result.fault}")
     print(f"policy: {result.policy}")
-    print(f"run folder: {result.run_dir} (log.jsonl, tree.btlog, wrench.png, tree.png, summary.json)")
+    print(f"run folder: {result.run_dir} ({RUN_FILES})")
     if args.json:
         keys = (
             "success",
