@@ -391,6 +391,16 @@ class ImpedanceCommands:
         """Return the status of the last command."""
         return self._result
 
+    @_guarded
+    def commanded_push(self) -> float:
+        """Return the force [N] the controller now commands at the tool point, damping aside:
+        its spring's pull towards the set-point and any feed-forward (a press's force, a
+        brake). Holding, only the arm's lag from where it was stopped."""
+        s = self._loop
+        R = s.terms.T[:3, :3]
+        lag = R.T @ (s.T_sp[:3, 3] - s.terms.T[:3, 3])  # EE frame, as the stiffness is
+        return float(np.linalg.norm(R @ (s.K[:3] * lag) + s.ff[:3]))
+
     def still_for(self) -> float:
         """Return how long the hand has been still [s] (0 while it moves): its measured
         speed under ``skills.control.servo.STILL_SPEED`` and ``STILL_RATE`` at every tick of
