@@ -30,7 +30,8 @@ def _run(tmp_path, *args):
         text=True,
         timeout=300,
     )
-    return done, json.loads(done.stdout.splitlines()[-1]) if done.stdout.strip() else None
+    # with --json, stdout is the JSON object alone (the text for people is on stderr)
+    return done, json.loads(done.stdout) if done.stdout.strip() else None
 
 
 @pytest.mark.sim
@@ -39,7 +40,7 @@ def test_a_tree_without_is_inserted_gives_no_verdict(tmp_path):
     tree.write_text("tree:\n  type: MoveToPose\n  pose: global_view\n")
     done, result = _run(tmp_path, str(tree))
     assert done.returncode == cli.NOT_SEATED and not result["success"]
-    assert "the robot says nothing (the tree has no IsInserted)" in done.stdout
+    assert "the robot says nothing (the tree has no IsInserted)" in done.stderr
     assert "no IsInserted node" in result["message"]
 
 
@@ -48,4 +49,4 @@ def test_a_motion_stopped_by_a_safety_limit_exits_as_a_fault(tmp_path):
     done, result = _run(tmp_path, "trees/insert.yaml", "--fault", "wrench_spikes=100")
     assert done.returncode == cli.FAULT, done.stdout
     assert result["fault"].startswith("force limit: the estimated contact force reached")
-    assert "stopped by: force limit" in done.stdout
+    assert "stopped by: force limit" in done.stderr

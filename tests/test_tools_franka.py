@@ -55,7 +55,7 @@ def test_no_robot_at_the_address_is_one_error_line(capsys, monkeypatch, tmp_path
     err = _errors(capsys)
     assert len(err) == 1
     assert err[0].startswith(f"error: cannot connect to the Franka at {host}")
-    assert _tool("bench")(["franka", "--host", host]) == 2
+    assert _tool("bench")(["franka", "--host", host, "--cell", "ram"]) == 2
     err = _errors(capsys)
     assert len(err) == 1
     assert err[0].startswith(f"error: cannot connect to the Franka at {host}")

@@ -13,6 +13,7 @@ import contextlib
 import dataclasses
 import datetime
 import json
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -245,6 +246,7 @@ def run_assembly(
     max_steps: int | None = None,
     cap: float = MAX_SIM_S,
     groot: int | None = None,
+    on_step: Callable | None = None,
 ) -> AssemblyResult:
     """Run an assembly tree once on a fresh simulated cell; write the run folder.
 
@@ -264,6 +266,7 @@ def run_assembly(
             otherwise); the assembly study lifts it as the comparison study does.
         cap: the run's robot-time cap [s].
         groot: serve the running tree to Groot2 on this port (``--groot``).
+        on_step: called with (node name, record) as each fine-insert step starts.
 
     Raises:
         SkillsError: bad tree, missing teach data or policy (the message says what to run).
@@ -313,6 +316,7 @@ def run_assembly(
                 max_sim_s=cap,
                 replay=run_dir / "tree.btlog" if write else None,
                 groot=groot,
+                on_step=on_step,
             )
         finally:
             if logs is not None:

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import functools
+import json
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -18,6 +20,65 @@ BAD_INPUT = 2  # a bad argument or file: nothing moved, or nothing was written
 FAULT = 3  # a safety limit or a fault of the robot or the camera stopped a motion
 INTERRUPTED = 130  # Ctrl-C (what was written so far is complete)
 GROOT_PORT = 1667  # BT.CPP's Groot2Publisher's default port (its publisher socket: the next)
+
+
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """--help with each option's default (where it has one and its help does not say it), and
+    the description as written."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        unset = default is None or default is False or default is argparse.SUPPRESS
+        if unset or "default" in text or not text:
+            return text
+        if isinstance(default, list) and not default:
+            return text
+        return f"{text} (default: %(default)s)"
+
+
+_JSON_STDOUT: list = []  # where --json's one object goes while a tool runs with --json
+
+
+class ToolParser(argparse.ArgumentParser):
+    """Every tool's parser: defaults in --help, ``--version``, and ``--json`` writing JSON alone
+    to stdout (with it, all a tool prints for people goes to stderr; :func:`print_json`)."""
+
+    def __init__(self, prog: str | None = None, description: str | None = None, **kwargs):
+        super().__init__(
+            prog=prog, description=description, formatter_class=HelpFormatter, **kwargs
+        )
+        from skills.versions import versions
+
+        self.add_argument("--version", action="version", version=f"%(prog)s {versions()['skills']}")
+
+    def parse_args(self, args=None, namespace=None):
+        parsed = super().parse_args(args, namespace)
+        if getattr(parsed, "json", False) and not _JSON_STDOUT:
+            _JSON_STDOUT.append(sys.stdout)
+            sys.stdout = sys.stderr
+        return parsed
+
+
+def print_json(record: dict) -> None:
+    """Write a tool's one JSON object to stdout (the real one, under ``--json``)."""
+    out = _JSON_STDOUT[0] if _JSON_STDOUT else sys.stdout
+    out.write(json.dumps(record) + "\n")
+    out.flush()
+
+
+def tool(main: Callable[..., int]) -> Callable[..., int]:
+    """Decorate a tool's ``main``: stdout is given back when it returns (``--json``)."""
+
+    @functools.wraps(main)
+    def wrapper(*args, **kwargs) -> int:
+        try:
+            return main(*args, **kwargs)
+        finally:
+            if _JSON_STDOUT:
+                sys.stdout = _JSON_STDOUT.pop()
+
+    return wrapper
 
 
 def outcome_code(success: bool, fault: str) -> int:
@@ -84,13 +145,13 @@ def note_first_compile(real_arm: bool = False) -> None:
 
 
 def add_robot_options(
-    parser: argparse.ArgumentParser, cameras: tuple[str, ...], camera_default: str, aliases=()
+    parser: argparse.ArgumentParser, cameras: tuple[str, ...], camera_default: str
 ) -> None:
     """Add the options that choose the arm and its camera, worded alike in every tool:
-    ``--robot sim|franka`` (and any ``aliases`` of ``sim``), ``--host``, ``--camera``."""
+    ``--robot sim|franka``, ``--host``, ``--camera``."""
     parser.add_argument(
         "--robot",
-        choices=["sim", *aliases, "franka"],
+        choices=["sim", "franka"],
         default="sim",
         help="sim: the simulated (MuJoCo) cell; franka: a Franka FR3 (or franky-sim) at --host",
     )

@@ -91,6 +91,7 @@ def run_on_franka(
     on_change: Callable | None = None,
     teach_dir: Path | None = None,
     groot: int | None = None,
+    on_step: Callable | None = None,
 ) -> HardwareResult:
     """Run the tree once on the Franka at ``host``; write the run folder.
 
@@ -101,6 +102,7 @@ def run_on_franka(
         motion_only: run only the tree's motion nodes.
         teach_dir: the teach data to use (default: the cell's own).
         groot: serve the running tree to Groot2 on this port (``--groot``).
+        on_step: called with (node name, record) as each fine-insert step starts.
 
     Raises:
         SkillsError: bad tree, missing teach data or policy, no robot or camera at the address.
@@ -128,6 +130,7 @@ def run_on_franka(
                 on_change=on_change,
                 replay=run_dir / "tree.btlog",
                 groot=groot,
+                on_step=on_step,
             )
             timing = robot.timing()
             final = robot.state().pose_ee_in_base[:3, 3]

@@ -49,6 +49,9 @@ class InsertionResult:
     policy: str
     run_dir: str
     fault: str = ""  # the first safety limit or fault that stopped a motion ("" if none)
+    # the true contact force passed the cell's limit (safety.max_force), if only for a tick:
+    # the part may be damaged, seated or not
+    over_force_limit: bool = False
 
 
 def run_insertion(
@@ -62,6 +65,7 @@ def run_insertion(
     teach_dir: Path | None = None,
     motion_only: bool = False,
     groot: int | None = None,
+    on_step: Callable | None = None,
 ) -> InsertionResult:
     """Run the tree once on a fresh simulated cell; write the run folder.
 
@@ -76,6 +80,7 @@ def run_insertion(
         teach_dir: the teach data to use (default: the cell's own).
         motion_only: run only the tree's motion nodes (:func:`skills.trees.motion_phases`).
         groot: serve the running tree to Groot2 on this port (``--groot``).
+        on_step: called with (node name, record) as each fine-insert step starts.
 
     Raises:
         SkillsError: bad tree, missing teach data or policy (the message says what to run), or
@@ -116,6 +121,7 @@ def run_insertion(
                 truth=truth,
                 replay=run_dir / "tree.btlog",
                 groot=groot,
+                on_step=on_step,
             )
         finally:
             log.close()
@@ -144,6 +150,7 @@ def run_insertion(
         table.made_by,
         str(run_dir),
         stops[0] if stops else "",
+        final.max_contact_force > cell.safety.max_force,
     )
     finish_run_folder(run_dir, asdict(outcome), root, cell)
     return outcome

@@ -22,6 +22,10 @@ from skills.apps.plots import plot_tree, plot_wrench
 from skills.files import write_json_atomic
 from skills.versions import versions
 
+# The run log's format, named on its first line (docs/runs.md describes every record); the
+# version goes up when a record changes meaning or loses a field.
+LOG_FORMAT = "skills run log"
+LOG_VERSION = 2
 TREE_PERIOD = 0.02  # [s] a tree is ticked every 20 ms of robot time (50 Hz)
 MAX_SIM_S = 300.0  # [s] a safety cap on one run
 
@@ -65,7 +69,8 @@ class JsonLog:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         # "x": a log is never opened twice, so no run can truncate another's
         self._f = open(self.path, "x", buffering=1)  # noqa: SIM115 (open for the whole run)
-        self.write({"header": {**(header or {}), "versions": versions()}})
+        schema = {"format": LOG_FORMAT, "version": LOG_VERSION}
+        self.write({"header": {"schema": schema, **(header or {}), "versions": versions()}})
 
     def write(self, record: dict) -> None:
         """Append a record."""
@@ -146,6 +151,7 @@ def run_tree(
     on_tick: Callable[[], None] | None = None,
     replay: Path | None = None,
     groot: int | None = None,
+    on_step: Callable[[str, dict], None] | None = None,
 ) -> RunResult:
     """Tick ``root`` until it ends, advancing ``robot`` by ``period`` between ticks.
 
@@ -163,10 +169,12 @@ def run_tree(
             :class:`skills.apps.groot.ReplayLog`).
         groot: serve the running tree to Groot2 on this port
             (:class:`skills.apps.groot.Groot2Publisher`).
+        on_step: called with (node name, record) for each fine-insert step as it starts
+            (``step_records`` of a node; the log gets a ``{"step": ...}`` line too).
     """
     tree = py_trees.trees.BehaviourTree(root)
     tree.setup(timeout=py_trees.common.Duration.INFINITE, robot=robot, **setup)
-    watchers = _Watchers(root, robot.state().time, replay, groot)
+    watchers = _Watchers(root, robot.state().time, replay, groot, on_step)
     try:
         return _ticks(
             tree, root, robot, period, max_sim_s, log, on_change, truth, on_tick, watchers
@@ -178,9 +186,12 @@ def run_tree(
 class _Watchers:
     """What follows a run from outside, tick by tick: Groot2's replay log and live monitor."""
 
-    def __init__(self, root, t0: float, replay: Path | None, groot: int | None):
+    def __init__(self, root, t0: float, replay: Path | None, groot: int | None, on_step=None):
         from skills.apps.groot import Groot2Publisher, ReplayLog
 
+        self.on_step = on_step
+        self.stepping = [n for n in root.iterate() if hasattr(n, "step_records")]
+        self.seen: dict[int, tuple[list, int]] = {}  # node -> (its list, records passed on)
         tree_id = root.name.rpartition(".")[2]
         self.replay = ReplayLog(replay, root, t0, tree_id) if replay is not None else None
         try:
@@ -188,6 +199,18 @@ class _Watchers:
         except BaseException:
             self.close()
             raise
+
+    def new_steps(self) -> list[tuple[str, dict]]:
+        """Return the fine-insert steps begun since the last call: (node name, record)."""
+        out = []
+        for node in self.stepping:
+            records = node.step_records
+            which, done = self.seen.get(id(node), (records, 0))
+            if which is not records:  # the node started again (a retry): a new list
+                done = 0
+            out += [(node.name.rpartition(".")[2], r) for r in records[done:]]
+            self.seen[id(node)] = (records, len(records))
+        return out
 
     def tick(self, t: float) -> None:
         if self.replay is not None:
@@ -219,6 +242,11 @@ def _ticks(tree, root, robot, period, max_sim_s, log, on_change, truth, on_tick,
         if on_tick is not None:
             on_tick()
         watchers.tick(state.time)
+        for name, record in watchers.new_steps():
+            if log is not None:
+                log.write({"t": round(state.time, 4), "step": {"node": name, **record}})
+            if watchers.on_step is not None:
+                watchers.on_step(name, record)
         now = statuses(root)
         changed = {k: v for k, v in now.items() if last.get(k) != v}
         if changed and on_change is not None:

@@ -116,6 +116,10 @@ class ResidualRLFineInsert(SkillNode):
         "episode_return": PortInformation(float, description="sum of the paper's rewards"),
     }
 
+    def __init__(self, name: str, behaviour_class_name: str | None = None, **kwargs):
+        super().__init__(name=name, behaviour_class_name=behaviour_class_name, **kwargs)
+        self.step_records: list[dict] = []  # one a step since initialise (a new list each run)
+
     def initialise(self) -> None:
         """Start at step 0 with the seated pose estimated from the board correction."""
         self._T_seated = estimated_seat(self)
@@ -133,6 +137,8 @@ class ResidualRLFineInsert(SkillNode):
         self._stall: list[tuple] = []  # the states the last steps started from
         self._tried: set[int] = set()  # actions taken while the state has not changed
         self._return = 0.0
+        # one record a step, for the run's log and report (skills.apps.runner reads them)
+        self.step_records: list[dict] = []
         self._learner = as_policy(self.policy)
         self._write(False)
         self.start_deadline(self.param("timeout"))
@@ -240,7 +246,8 @@ class ResidualRLFineInsert(SkillNode):
         self._stall.append(self._state)
         self._tried.add(action)
         self._pending = (self._state, action)
-        u = combine(u_h, action_vector(action, rl.step), self._alpha(s_v))
+        alpha = self._alpha(s_v)
+        u = combine(u_h, action_vector(action, rl.step), alpha)
         u[3:] = 0.0 if not any(rl.k_p[3:]) else u[3:]
         norm = np.linalg.norm(u[:3])
         if norm > MAX_STEP:
@@ -248,6 +255,18 @@ class ResidualRLFineInsert(SkillNode):
         self.robot.move_to(self._next_setpoint(u), STEP_SPEED, contact_speed=CONTACT_SPEED)
         self._phase = Phase.MOVE
         self._steps += 1
+        self.step_records.append(
+            {
+                "step": self._steps,
+                "t": round(self.now(), 4),
+                "state": list(self._state),
+                "action": NAMES[action],
+                "alpha": round(float(alpha), 3),
+                "visual_error_mm": [round(float(v) * 1000, 3) for v in s_v[:3]],
+                "move_mm": [round(float(v) * 1000, 3) for v in u[:3]],
+                "depth_mm": round(self._depth() * 1000, 3),
+            }
+        )
         return running(
             self,
             f"step {self._steps}: state {self._state}, action {NAMES[action]}, "

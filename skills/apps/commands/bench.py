@@ -6,16 +6,17 @@ same seed first and last)."""
 
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 from pathlib import Path
 
-from skills.apps.cli import positive_float, positive_int
+from skills.apps.cli import ToolParser, positive_float, positive_int, print_json, tool
+
+DEFAULT_CELL = "cells/ram.yaml"
 
 
+@tool
 def main(argv=None, prog: str | None = None) -> int:
-    parser = argparse.ArgumentParser(prog=prog, description=__doc__)
+    parser = ToolParser(prog=prog, description=__doc__)
     parser.add_argument(
         "what",
         choices=["robot", "vision", "franka", "soak"],
@@ -23,14 +24,17 @@ def main(argv=None, prog: str | None = None) -> int:
         "franka: the real backend's loop timing at --host; soak: --trials insertions in one "
         "process",
     )
-    parser.add_argument(
-        "--trials", type=positive_int, default=1000, help="soak: insertions (default 1000)"
-    )
+    parser.add_argument("--trials", type=positive_int, default=1000, help="soak: insertions")
     parser.add_argument(
         "--host",
         help="franka: the robot's (or franky-sim's) address; default: start franky-sim here",
     )
-    parser.add_argument("--cell", type=Path, default=Path("cells/ram.yaml"), help="cell YAML file")
+    parser.add_argument(
+        "--cell",
+        type=Path,
+        help=f"the cell: a YAML file or a shipped cell's name (default: {DEFAULT_CELL}, said "
+        "when taken)",
+    )
     parser.add_argument(
         "--seconds",
         type=positive_float,
@@ -38,9 +42,14 @@ def main(argv=None, prog: str | None = None) -> int:
         help="seconds per measurement (robot: simulated, default 5; franka: wall, default 10)",
     )
     parser.add_argument(
-        "--json", action="store_true", help="print one JSON object as the last line"
+        "--json",
+        action="store_true",
+        help="print one JSON object, alone on stdout (the text for people goes to stderr)",
     )
     args = parser.parse_args(argv)
+    if args.cell is None:
+        args.cell = Path(DEFAULT_CELL)
+        print(f"bench: on {DEFAULT_CELL} (the default; --cell for another)", file=sys.stderr)
     if args.host and args.what != "franka":
         parser.error("only franka takes --host")
     # imported once the arguments are good: --help and a bad argument answer at once,
@@ -108,8 +117,12 @@ def _assembly_soak(path, args) -> int:
     trials = args.trials if args.trials != 1000 else 20
 
     def progress(done, total, success, wall):
-        print(f"\r{done}/{total} assemblies, {success} whole, {wall:.0f} s", end="",
-              file=sys.stderr, flush=True)
+        print(
+            f"\r{done}/{total} assemblies, {success} whole, {wall:.0f} s",
+            end="",
+            file=sys.stderr,
+            flush=True,
+        )
 
     try:
         figures = bench_assembly_soak(load_assembly(path), trials, progress=progress)
@@ -128,5 +141,5 @@ def _report(figures: dict, as_json: bool) -> int:
         print(f"{key:32s} {value}")
     print(f"{'made with':32s} {versions_line()}")
     if as_json:
-        print(json.dumps({**figures, "versions": versions()}))
+        print_json({**figures, "versions": versions()})
     return 0

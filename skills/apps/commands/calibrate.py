@@ -10,30 +10,33 @@ Franka with its wrist camera (``--camera realsense``, or ``scene`` on franky-sim
 
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 from pathlib import Path
 
 from skills.apps.cli import (
+    ToolParser,
     add_robot_options,
     check_robot_options,
     non_negative_int,
     positive_int,
+    print_json,
+    tool,
 )
 
 
 def _args(argv, prog):
-    parser = argparse.ArgumentParser(
-        prog=prog, description=__doc__, formatter_class=argparse.ArgumentDefaultsHelpFormatter
-    )
+    parser = ToolParser(prog=prog, description=__doc__)
     parser.add_argument("--cell", type=Path, required=True, help="cell YAML file")
     add_robot_options(parser, ("realsense", "scene"), "realsense")
     parser.add_argument(
         "--poses", type=positive_int, default=15, help="views of the target (at least 12)"
     )
     parser.add_argument("--write", action="store_true", help="write the mount into the cell file")
-    parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    parser.add_argument(
+        "--json",
+        action="store_true",
+        help="print one JSON object, alone on stdout (the text for people goes to stderr)",
+    )
     parser.add_argument(
         "--runs", type=Path, default=Path("runs"), help="where the calibration's folder goes"
     )
@@ -60,6 +63,7 @@ def _args(argv, prog):
     return args
 
 
+@tool
 def main(argv=None, prog: str | None = None) -> int:
     args = _args(argv, prog)
     # imported once the arguments are good: --help and a bad argument answer at once
@@ -114,5 +118,5 @@ def main(argv=None, prog: str | None = None) -> int:
         say(line)
     say(f"saved: {folder} (picture: {folder / 'calibration.png'})")
     if args.json:
-        print(json.dumps(report))
+        print_json(report)
     return 0

@@ -4,24 +4,33 @@ trial, a bar chart, and with ``--json`` one JSON object as the last line."""
 
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 from pathlib import Path
 
-from skills.apps.cli import non_negative_int
+from skills.apps.cli import ToolParser, non_negative_int, print_json, tool
 
 
+@tool
 def main(argv=None, prog: str | None = None) -> int:
-    parser = argparse.ArgumentParser(prog=prog, description=__doc__)
+    parser = ToolParser(prog=prog, description=__doc__)
     parser.add_argument("--study", choices=["ablation", "comparison", "assembly"], required=True)
-    parser.add_argument("--cell", type=Path, default=Path("cells/ram.yaml"), help="cell YAML file")
+    parser.add_argument(
+        "--cell",
+        type=Path,
+        required=True,
+        help="the cell: a YAML file or a shipped cell's name (ram, ssd, pcie; assembly for "
+        "--study assembly)",
+    )
     parser.add_argument("--trials", type=int, default=200, help="trials per row (and board)")
     parser.add_argument("--seed", type=non_negative_int, default=0, help="seed of the whole study")
     parser.add_argument("--workers", type=int, default=2, help="processes")
     parser.add_argument("--policy", help="policy file or 'hand-made' (default: the cell's)")
     parser.add_argument("--out", type=Path, default=Path("runs/studies"), help="output folder")
-    parser.add_argument("--json", action="store_true", help="print one JSON object last")
+    parser.add_argument(
+        "--json",
+        action="store_true",
+        help="print one JSON object, alone on stdout (the text for people goes to stderr)",
+    )
     parser.add_argument(
         "--step-limit",
         action="store_true",
@@ -82,7 +91,7 @@ def _study(args, cell, stem) -> int:
     )
     print(studies.force_check(rows, limit))
     if args.json:
-        print(json.dumps({"rows": rows, "wall_s": round(wall, 1)}))
+        print_json({"rows": rows, "wall_s": round(wall, 1)})
     return 0
 
 
@@ -134,5 +143,5 @@ def _assembly_study(args) -> int:
     for r in failed:
         print(f"  trial {r['trial']} (seed {r['seed']}): {r['reason']}")
     if args.json:
-        print(json.dumps({"rows": summary, "wall_s": round(wall, 1)}))
+        print_json({"rows": summary, "wall_s": round(wall, 1)})
     return 0

@@ -5,15 +5,15 @@ so Groot2 shows and checks the nodes: ``skills model trees/insert.xml trees/asse
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
+from skills.apps.cli import ToolParser, tool
 
+
+@tool
 def main(argv=None, prog: str | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog=prog, description=__doc__, formatter_class=argparse.ArgumentDefaultsHelpFormatter
-    )
+    parser = ToolParser(prog=prog, description=__doc__)
     parser.add_argument(
         "files",
         nargs="*",

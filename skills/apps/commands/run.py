@@ -8,16 +8,18 @@ the open-loop robot demo (above the slot, descend, press).
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
 from skills.apps.cli import (
     GROOT_PORT,
+    ToolParser,
     add_robot_options,
     check_robot_options,
     non_negative_int,
     outcome_code,
+    print_json,
+    tool,
 )
 
 RUN_FILES = "log.jsonl, tree.btlog, wrench.png, tree.png, summary.json"  # a run folder's
@@ -32,7 +34,7 @@ def port_number(text: str) -> int:
 
 
 def _args(argv, prog=None):
-    parser = argparse.ArgumentParser(prog=prog, description=__doc__)
+    parser = ToolParser(prog=prog, description=__doc__)
     parser.add_argument("tree", nargs="?", type=Path, help="tree file (.yaml or .xml)")
     parser.add_argument("--demo", choices=["robot"], help="robot: the open-loop robot demo")
     parser.add_argument(
@@ -94,7 +96,9 @@ def _args(argv, prog=None):
         f"(default {GROOT_PORT}) and PORT + 1; needs the groot extra",
     )
     parser.add_argument(
-        "--json", action="store_true", help="print one JSON object as the last line"
+        "--json",
+        action="store_true",
+        help="print one JSON object, alone on stdout (the text for people goes to stderr)",
     )
     args = parser.parse_args(argv)
     if args.check and (args.tree is None or args.demo):
@@ -115,6 +119,7 @@ def _args(argv, prog=None):
     return args
 
 
+@tool
 def main(argv=None, prog: str | None = None) -> int:
     args = _args(argv, prog)
     # imported once the arguments are good: --help and a bad argument answer at once,
@@ -191,7 +196,7 @@ def _check(args) -> int:
     print(f"{path}: {nodes} nodes; {verdict}, {len(notes)} note(s)", file=out)
     if args.json:
         report = {"tree": str(path), "ok": not found, "nodes": nodes, "problems": found}
-        print(json.dumps({**report, "notes": [str(n) for n in notes]}))
+        print_json({**report, "notes": [str(n) for n in notes]})
     return 2 if found else 0
 
 
@@ -273,6 +278,7 @@ def _franka(cell, args) -> int:
             on_change=show,
             teach_dir=args.teach,
             groot=args.groot,
+            on_step=_step_line,
         )
     except SkillsError as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -291,7 +297,7 @@ def _franka(cell, args) -> int:
     if args.json:
         from dataclasses import asdict
 
-        print(json.dumps(asdict(result)))
+        print_json(asdict(result))
     return outcome_code(result.success, result.fault)
 
 
@@ -313,12 +319,18 @@ def _tree(cell, args) -> int:
             teach_dir=args.teach,
             motion_only=args.motion_only,
             groot=args.groot,
+            on_step=_step_line,
         )
     except SkillsError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     dx, dy, yaw = result.board_offset
     verdict = "SEATED" if result.seated_truth else "NOT SEATED"
+    if result.over_force_limit:
+        verdict += (
+            f", OVER THE FORCE LIMIT ({result.max_contact_force_n:.1f} N > "
+            f"{cell.safety.max_force:.0f} N, safety.max_force)"
+        )
     if args.motion_only:
         print(
             f"MOTION PHASES {'DONE' if result.success else 'FAILED'}: {result.message}; "
@@ -365,9 +377,21 @@ def _tree(cell, args) -> int:
             "message",
             "policy",
             "fault",
+            "over_force_limit",
         )
-        print(json.dumps({k: getattr(result, k) for k in keys}))
+        print_json({k: getattr(result, k) for k in keys})
     return outcome_code(result.success, result.fault)
+
+
+def _step_line(node: str, step: dict) -> None:
+    """A fine-insert step as it starts, one terminal line."""
+    s_x, s_y, _ = step["visual_error_mm"]
+    print(
+        f"  {node}, step {step['step']}: state {tuple(step['state'])}, action {step['action']}, "
+        f"alpha {step['alpha']:.2f}, visual error ({s_x:+.2f}, {s_y:+.2f}) mm, depth "
+        f"{step['depth_mm']:.2f} mm",
+        flush=True,
+    )
 
 
 def _phase_line(phases: dict) -> str:
@@ -423,6 +447,7 @@ def _assembly(path, args) -> int:
             empty=tuple(faults["empty_pocket"]),
             drop=(faults["dropped_part"] or [""])[0],
             groot=args.groot,
+            on_step=_step_line,
         )
     except SkillsError as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -446,7 +471,7 @@ def _assembly(path, args) -> int:
     print(f"run folder: {result.run_dir} (log-<slot>.jsonl, wrench-<slot>.png, tree.png)")
     if args.json:
         keys = ("success", "seated", "parts", "total_cycle_s", "run_dir", "message", "fault")
-        print(json.dumps({k: getattr(result, k) for k in keys}))
+        print_json({k: getattr(result, k) for k in keys})
     return outcome_code(result.success, result.fault)
 
 
@@ -477,12 +502,7 @@ def _demo(cell, args) -> int:
         f"{result.sim_s:.1f} s simulated in {result.wall_s:.1f} s"
     )
     if args.json:
-        print(
-            json.dumps(
-                {
-                    k: (round(v, 4) if isinstance(v, float) else v)
-                    for k, v in result.__dict__.items()
-                }
-            )
+        print_json(
+            {k: (round(v, 4) if isinstance(v, float) else v) for k, v in result.__dict__.items()}
         )
     return 0 if result.seated_truth else 1

@@ -9,25 +9,27 @@ scripted hand) and Enter records the seat; the views are derived from it, shown 
 
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 from pathlib import Path
 
 from skills.apps.cli import (
+    ToolParser,
     add_robot_options,
     check_robot_options,
     non_negative_int,
     positive_float,
+    print_json,
+    tool,
 )
 
 DEFAULT_TIMEOUT = 300.0  # [s] an unanswered prompt ends the guided teach (skills.apps.prompts)
 
 
+@tool
 def main(argv=None, prog: str | None = None) -> int:
-    parser = argparse.ArgumentParser(prog=prog, description=__doc__)
+    parser = ToolParser(prog=prog, description=__doc__)
     parser.add_argument("--cell", type=Path, required=True, help="cell YAML file")
-    add_robot_options(parser, ("realsense", "scene"), "realsense", aliases=("mujoco",))
+    add_robot_options(parser, ("realsense", "scene"), "realsense")
     parser.add_argument(
         "--seed",
         type=non_negative_int,
@@ -53,7 +55,7 @@ def main(argv=None, prog: str | None = None) -> int:
     parser.add_argument(
         "--json",
         action="store_true",
-        help="guide: print one JSON object on stdout (text on stderr)",
+        help="guide: print one JSON object, alone on stdout (the text for people goes to stderr)",
     )
     args = parser.parse_args(argv)
     check_robot_options(parser, args)
@@ -207,5 +209,5 @@ def _guide(cell, folder: Path, args) -> int:
             "seat": pose_record(result.T_seat),
             "teach_dir": str(result.folder),
         }
-        print(json.dumps(record))
+        print_json(record)
     return 0

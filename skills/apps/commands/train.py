@@ -4,15 +4,15 @@ checkpoint (run the same command again)."""
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
-from skills.apps.cli import non_negative_int
+from skills.apps.cli import ToolParser, non_negative_int, tool
 
 
+@tool
 def main(argv=None, prog: str | None = None) -> int:
-    parser = argparse.ArgumentParser(prog=prog, description=__doc__)
+    parser = ToolParser(prog=prog, description=__doc__)
     parser.add_argument("--cell", type=Path, required=True, help="cell YAML file")
     parser.add_argument("--episodes", type=int, default=500, help="training episodes")
     parser.add_argument("--max-steps", type=int, default=None, help="steps per episode")

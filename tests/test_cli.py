@@ -1,0 +1,128 @@
+"""One command-line vocabulary: every tool shows its defaults in --help, answers --version,
+takes --robot sim|franka, needs --cell (or says the default it takes), and writes --json's
+object alone on stdout; a run over the cell's force limit says so."""
+
+from __future__ import annotations
+
+import importlib
+import json
+
+import pytest
+
+from skills.apps.cli import print_json, tool
+from skills.versions import versions
+
+TOOLS = ["run", "teach", "calibrate", "train", "evaluate", "bench", "model"]
+
+
+def _main(name):
+    return importlib.import_module(f"skills.apps.commands.{name}").main
+
+
+@pytest.mark.parametrize("name", TOOLS)
+def test_every_tool_answers_version(name, capsys):
+    with pytest.raises(SystemExit) as done:
+        _main(name)(["--version"], prog=f"skills {name}")
+    assert done.value.code == 0
+    assert capsys.readouterr().out.strip() == f"skills {name} {versions()['skills']}"
+
+
+@pytest.mark.parametrize(
+    ("name", "shown"),
+    [
+        ("run", "(default: 0)"),  # --seed
+        ("teach", "(default: realsense)"),  # --camera
+        ("calibrate", "(default: 15)"),  # --poses
+        ("train", "(default: 500)"),  # --episodes
+        ("evaluate", "(default: 200)"),  # --trials
+        ("bench", "(default: 1000)"),  # --trials
+    ],
+)
+def test_every_tool_shows_its_defaults_in_help(name, shown, capsys):
+    with pytest.raises(SystemExit):
+        _main(name)(["--help"], prog=f"skills {name}")
+    text = capsys.readouterr().out
+    assert shown in text
+    assert "(default: None)" not in text and "(default: False)" not in text
+
+
+@pytest.mark.parametrize("name", ["run", "teach", "calibrate"])
+def test_one_robot_vocabulary(name, capsys):
+    args = ["--cell", "ram", "--robot", "mujoco"] + (["insert"] if name == "run" else [])
+    with pytest.raises(SystemExit) as done:
+        _main(name)(args, prog=f"skills {name}")
+    assert done.value.code == 2
+    assert "invalid choice: 'mujoco' (choose from 'sim', 'franka')" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name", ["run", "evaluate", "train", "teach", "calibrate"])
+def test_a_tool_that_runs_a_cell_needs_it_named(name, capsys):
+    args = {"run": ["insert"], "evaluate": ["--study", "ablation"]}.get(name, [])
+    with pytest.raises(SystemExit) as done:
+        _main(name)(args, prog=f"skills {name}")
+    assert done.value.code == 2
+    assert "--cell" in capsys.readouterr().err
+
+
+def test_a_tool_with_json_writes_it_alone_on_stdout(capsys):
+    @tool
+    def main(argv):
+        from skills.apps.cli import ToolParser
+
+        parser = ToolParser(prog="t")
+        parser.add_argument("--json", action="store_true")
+        args = parser.parse_args(argv)
+        print("for people")
+        print_json({"ok": args.json})
+        return 0
+
+    assert main(["--json"]) == 0
+    captured = capsys.readouterr()
+    assert json.loads(captured.out) == {"ok": True}
+    assert captured.err == "for people\n"
+    assert main([]) == 0  # and without it, stdout is stdout again
+    captured = capsys.readouterr()
+    assert captured.out == 'for people\n{"ok": false}\n' and captured.err == ""
+
+
+def test_a_run_over_the_force_limit_says_so_in_its_verdict_and_summary(monkeypatch, capsys):
+    import dataclasses
+
+    from skills.apps import insertion
+    from skills.apps.commands import run
+
+    result = insertion.InsertionResult(
+        True,
+        True,
+        5.6,
+        3,
+        3,
+        7.5,
+        1.2,
+        63.9,
+        "insert: done",
+        7.5,
+        0.0,
+        0.0,
+        0.9,
+        0.1,
+        {"move": 2.0},
+        (0.0, 0.0, 0.0),
+        "table",
+        "runs/x",
+        "",
+        True,
+    )
+    monkeypatch.setattr(insertion, "run_insertion", lambda *a, **k: result)
+    assert run.main(["insert", "--cell", "ram", "--quiet", "--json"]) == 0
+    captured = capsys.readouterr()
+    assert json.loads(captured.out)["over_force_limit"] is True
+    assert "SEATED, OVER THE FORCE LIMIT (63.9 N > 60 N, safety.max_force)" in captured.err
+    monkeypatch.setattr(
+        insertion,
+        "run_insertion",
+        lambda *a, **k: dataclasses.replace(result, over_force_limit=False),
+    )
+    assert run.main(["insert", "--cell", "ram", "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("SEATED: inserted depth") and "FORCE LIMIT" not in out
