@@ -126,3 +126,30 @@ def test_a_run_over_the_force_limit_says_so_in_its_verdict_and_summary(monkeypat
     assert run.main(["insert", "--cell", "ram", "--quiet"]) == 0
     out = capsys.readouterr().out
     assert out.startswith("SEATED: inserted depth") and "FORCE LIMIT" not in out
+
+
+@pytest.mark.parametrize(
+    ("name", "argv", "says"),
+    [
+        ("run", ["insert", "--cell", "ram", "--video", "--robot", "franka", "--host", "h"],
+         "--video films the simulated cell"),
+        ("run", ["--demo", "robot", "--cell", "ram", "--video"], "--video films the simulated"),
+        ("evaluate", ["--study", "ablation", "--cell", "ram", "--video"],
+         "--video films a replayed trial"),
+    ],
+)  # fmt: skip
+def test_video_is_for_a_simulated_run(name, argv, says, capsys):
+    with pytest.raises(SystemExit) as done:
+        _main(name)(argv, prog=f"skills {name}")
+    assert done.value.code == 2 and says in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("text", ["full", "full:fixed:1", "nope:-:1", "full:-:x", "full:-:-1"])
+def test_a_replayed_trial_is_named_row_board_trial(text):
+    from skills.apps.studies import parse_job
+    from skills.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"--replay .*: a trial is ROW:BOARD:TRIAL.*no_rl"):
+        parse_job(text, "ablation")
+    assert parse_job("no_rl:-:7", "ablation") == ("no_rl", "-", 7)
+    assert parse_job("full:moved:0", "comparison") == ("full", "moved", 0)

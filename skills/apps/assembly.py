@@ -315,6 +315,7 @@ def run_assembly(
                 on_tick=tracker.tick,
                 max_sim_s=cap,
                 replay=run_dir / "tree.btlog" if write else None,
+                views=run_dir / "steps" if write else None,
                 groot=groot,
                 on_step=on_step,
             )
@@ -351,6 +352,12 @@ def run_assembly(
             log = run_dir / f"log-{slot}.jsonl"
             if log.exists():
                 plot_wrench(log, run_dir / f"wrench-{slot}.png", assembly.cells[slot])
+        from skills.apps.report import run_report
+        from skills.versions import versions
+
+        again = ["tools/run.py", str(tree_path), "--cell", str(assembly.path), "--seed", str(seed)]
+        again += [] if moved else ["--fixed-board"]
+        run_report(run_dir, {**asdict(outcome), "versions": versions()}, again)
     return outcome
 
 

@@ -129,6 +129,7 @@ def run_on_franka(
                 log=log,
                 on_change=on_change,
                 replay=run_dir / "tree.btlog",
+                views=run_dir / "steps",
                 groot=groot,
                 on_step=on_step,
             )
@@ -160,5 +161,10 @@ def run_on_franka(
         result.jerk,
         result.phases,
     )
-    finish_run_folder(run_dir, asdict(outcome), root, cell)
+    again = ["tools/run.py", str(tree_path), "--cell", str(cell.path), "--robot", "franka",
+             "--host", host, "--camera", camera]  # fmt: skip
+    again += ["--policy", policy] if policy else []
+    again += ["--teach", str(teach_dir)] if teach_dir else []
+    again += ["--motion-only"] if motion_only else []
+    finish_run_folder(run_dir, asdict(outcome), root, cell, command=again)
     return outcome

@@ -22,6 +22,7 @@ from skills.cell import Cell, require_simulation
 from skills.files import new_folder
 from skills.rl.qtable import choose_policy
 from skills.robot.mujoco import taught_robot
+from skills.sim.video import SceneVideo
 from skills.teach_data import load_teach
 from skills.trees import NO_VERDICT, has_verdict, load_tree, motion_phases
 
@@ -66,6 +67,8 @@ def run_insertion(
     motion_only: bool = False,
     groot: int | None = None,
     on_step: Callable | None = None,
+    video: bool = False,
+    command: list[str] | None = None,
 ) -> InsertionResult:
     """Run the tree once on a fresh simulated cell; write the run folder.
 
@@ -81,6 +84,9 @@ def run_insertion(
         motion_only: run only the tree's motion nodes (:func:`skills.trees.motion_phases`).
         groot: serve the running tree to Groot2 on this port (``--groot``).
         on_step: called with (node name, record) as each fine-insert step starts.
+        video: film the cell from a scene camera (``run.webm``, in the report too).
+        command: the command line that runs it again, for its report (default: the
+            ``tools/run.py`` line of these arguments).
 
     Raises:
         SkillsError: bad tree, missing teach data or policy (the message says what to run), or
@@ -111,6 +117,7 @@ def run_insertion(
             }
 
         setup = {"cell": cell, "rng": rng, "teach": teach, "policy": table}
+        film = SceneVideo(robot, run_dir / "run.webm") if video else None
         try:
             result = run_tree(
                 root,
@@ -122,6 +129,8 @@ def run_insertion(
                 replay=run_dir / "tree.btlog",
                 groot=groot,
                 on_step=on_step,
+                views=run_dir / "steps",
+                video=film,
             )
         finally:
             log.close()
@@ -152,5 +161,15 @@ def run_insertion(
         stops[0] if stops else "",
         final.max_contact_force > cell.safety.max_force,
     )
-    finish_run_folder(run_dir, asdict(outcome), root, cell)
+    again = command or _command(cell, tree_path, seed, policy, moved, teach_dir, motion_only)
+    finish_run_folder(run_dir, asdict(outcome), root, cell, command=again)
     return outcome
+
+
+def _command(cell, tree_path, seed, policy, moved, teach_dir, motion_only) -> list[str]:
+    """The ``tools/run.py`` line that runs an insertion again."""
+    line = ["tools/run.py", str(tree_path), "--cell", str(cell.path), "--seed", str(seed)]
+    line += [] if moved else ["--fixed-board"]
+    line += ["--policy", policy] if policy else []
+    line += ["--teach", str(teach_dir)] if teach_dir else []
+    return line + (["--motion-only"] if motion_only else [])

@@ -50,7 +50,7 @@ def plot_wrench(log_path: Path, out: Path, cell: Cell) -> Path:
     log = read_log(log_path)
     records = [r for r in log if "wrench" in r]  # ticks, not the end lines
     phases = next((r for r in log if "timeline" in r), None)
-    fig, axes = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
+    fig, axes = plt.subplots(3, 1, figsize=(9, 7.5), sharex=True, height_ratios=(3, 3, 2))
     shown = "investigative presses"
     if records and phases:  # the run's phases (a log written before they were: the presses)
         span = (records[0]["t"], records[-1]["t"])  # an assembly's log: this slot's ticks
@@ -77,9 +77,11 @@ def plot_wrench(log_path: Path, out: Path, cell: Cell) -> Path:
         thr = cell.contact.moment_threshold
         axes[1].axhline(-thr, color="grey", lw=0.8, ls=":")
         axes[1].axhline(thr, color="grey", lw=0.8, ls=":", label=f"+-{thr:g} Nm")
+        _plot_depth(axes[2], log, records, t, cell)
     axes[0].set_ylabel("force, EE frame [N]")
     axes[1].set_ylabel("moment about the edge, EE frame [Nm]")
-    axes[1].set_xlabel(f"robot time [s] (shaded: {shown})")
+    axes[2].set_ylabel("inserted depth [mm]")
+    axes[2].set_xlabel(f"robot time [s] (shaded: {shown})")
     for ax in axes:
         ax.legend(loc="upper left", fontsize=7, ncol=3)
         ax.grid(alpha=0.3)
@@ -102,6 +104,20 @@ def plot_wrench(log_path: Path, out: Path, cell: Cell) -> Path:
     save_figure_atomic(fig, out)
     plt.close(fig)
     return Path(out)
+
+
+def _plot_depth(ax, log: list[dict], records: list[dict], t: np.ndarray, cell: Cell) -> None:
+    """The part's depth in the slot: true (simulation), and the robot's at each fine-insert
+    step; the success depth dotted."""
+    true = [r["truth"]["depth"] * 1000 if "truth" in r else np.nan for r in records]
+    if not np.all(np.isnan(true)):
+        ax.plot(t, true, color="C4", ls="--", alpha=0.7, label="true")
+    steps = [r["step"] for r in log if "step" in r]
+    if steps:
+        at, depth = [s["t"] for s in steps], [s["depth_mm"] for s in steps]
+        ax.plot(at, depth, "o", color="C4", ms=4, label="the robot's, at each step")
+    ax.axhline(cell.slot.success_depth * 1000, color="grey", lw=0.8, ls=":", label="seated")
+    ax.set_ylim(-6.0, cell.slot.success_depth * 1000 + 3.0)  # the last few mm above the slot
 
 
 # One light colour a phase (skills.apps.metrics.PHASES), shaded behind the wrench.

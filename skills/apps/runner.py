@@ -89,14 +89,22 @@ def _jsonable(value):
     return str(value)
 
 
-def finish_run_folder(run_dir: Path, summary: dict, root, cell, wrench: bool = True) -> None:
+def finish_run_folder(
+    run_dir: Path, summary: dict, root, cell, wrench: bool = True, command: list | None = None
+) -> None:
     """Write a run folder's ``summary.json`` (with the versions) and its two pictures: force
     and moment over time (``wrench.png``; ``wrench`` False: the caller plots its own), the
-    tree with each node's final status (``tree.png``)."""
-    write_json_atomic(Path(run_dir) / "summary.json", {**summary, "versions": versions()})
+    tree with each node's final status (``tree.png``); with the ``command`` that runs it
+    again, its page (``report.html``, :mod:`skills.apps.report`)."""
+    summary = {**summary, "versions": versions()}
+    write_json_atomic(Path(run_dir) / "summary.json", summary)
     if wrench:
         plot_wrench(Path(run_dir) / "log.jsonl", Path(run_dir) / "wrench.png", cell)
     plot_tree(root, Path(run_dir) / "tree.png")
+    if command is not None:
+        from skills.apps.report import run_report
+
+        run_report(Path(run_dir), summary, command)
 
 
 def attempt_counts() -> tuple[int, int]:
@@ -152,6 +160,8 @@ def run_tree(
     replay: Path | None = None,
     groot: int | None = None,
     on_step: Callable[[str, dict], None] | None = None,
+    views: Path | None = None,
+    video=None,
 ) -> RunResult:
     """Tick ``root`` until it ends, advancing ``robot`` by ``period`` between ticks.
 
@@ -171,10 +181,14 @@ def run_tree(
             (:class:`skills.apps.groot.Groot2Publisher`).
         on_step: called with (node name, record) for each fine-insert step as it starts
             (``step_records`` of a node; the log gets a ``{"step": ...}`` line too).
+        views: write each fine-insert step's camera frame, its fitted features drawn, here
+            (``<node>-<step>.jpg``, for the run's report).
+        video: what films the run, fed the robot time after every tick (``tick(t)``) and
+            closed at the end (:class:`skills.sim.video.SceneVideo`).
     """
     tree = py_trees.trees.BehaviourTree(root)
     tree.setup(timeout=py_trees.common.Duration.INFINITE, robot=robot, **setup)
-    watchers = _Watchers(root, robot.state().time, replay, groot, on_step)
+    watchers = _Watchers(root, robot.state().time, replay, groot, on_step, views, video)
     try:
         return _ticks(
             tree, root, robot, period, max_sim_s, log, on_change, truth, on_tick, watchers
@@ -186,11 +200,15 @@ def run_tree(
 class _Watchers:
     """What follows a run from outside, tick by tick: Groot2's replay log and live monitor."""
 
-    def __init__(self, root, t0: float, replay: Path | None, groot: int | None, on_step=None):
+    def __init__(self, root, t0, replay, groot, on_step=None, views=None, video=None):
         from skills.apps.groot import Groot2Publisher, ReplayLog
 
-        self.on_step = on_step
+        self.on_step, self.views, self.video = on_step, views, video
         self.stepping = [n for n in root.iterate() if hasattr(n, "step_records")]
+        for node in self.stepping:
+            node.keep_views = views is not None
+        if views is not None:
+            Path(views).mkdir(parents=True, exist_ok=True)
         self.seen: dict[int, tuple[list, int]] = {}  # node -> (its list, records passed on)
         tree_id = root.name.rpartition(".")[2]
         self.replay = ReplayLog(replay, root, t0, tree_id) if replay is not None else None
@@ -208,20 +226,45 @@ class _Watchers:
             which, done = self.seen.get(id(node), (records, 0))
             if which is not records:  # the node started again (a retry): a new list
                 done = 0
-            out += [(node.name.rpartition(".")[2], r) for r in records[done:]]
+            name = node.name.rpartition(".")[2]
+            out += [(name, r) for r in records[done:]]
+            if self.views is not None:
+                for record, view in zip(records[done:], node.step_views[done:], strict=False):
+                    if view is not None:
+                        _write_view(self.views, name, record["step"], *view)
             self.seen[id(node)] = (records, len(records))
         return out
 
     def tick(self, t: float) -> None:
+        if self.video is not None:
+            self.video.tick(t)
         if self.replay is not None:
             self.replay.update(t)
         if self.live is not None:
             self.live.update()
 
     def close(self) -> None:
-        for watcher in (self.replay, getattr(self, "live", None)):
+        for watcher in (self.replay, getattr(self, "live", None), self.video):
             if watcher is not None:
                 watcher.close()
+
+
+VIEW_WIDTH = 320  # [px] a step's frame in the report (half a 640 px camera frame)
+
+
+def _write_view(folder: Path, node: str, step: int, rgb: np.ndarray, pixels: np.ndarray) -> None:
+    """Write a step's frame with its fitted (inlier) features circled, as a small JPEG."""
+    import cv2
+
+    from skills.vision.draw import LINE_RGB
+
+    image = np.ascontiguousarray(rgb[..., ::-1])  # BGR, for OpenCV
+    for u, v in np.rint(np.asarray(pixels, float).reshape(-1, 2)).astype(int):
+        cv2.circle(image, (int(u), int(v)), 4, LINE_RGB[::-1], 1, cv2.LINE_AA)
+    scale = VIEW_WIDTH / image.shape[1]
+    small = cv2.resize(image, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+    name = "".join(c if c.isalnum() else "-" for c in node)
+    cv2.imwrite(str(Path(folder) / f"{name}-{step:03d}.jpg"), small, [cv2.IMWRITE_JPEG_QUALITY, 80])
 
 
 def _ticks(tree, root, robot, period, max_sim_s, log, on_change, truth, on_tick, watchers):

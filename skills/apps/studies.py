@@ -12,6 +12,7 @@ import csv
 import dataclasses
 import io
 import json
+import shlex
 import sys
 import time
 from dataclasses import asdict, dataclass, fields
@@ -32,6 +33,7 @@ from skills.apps.runner import TREE_PERIOD, attempt_counts, failure_message, tic
 from skills.apps.training import fine_insert_node
 from skills.apps.trial import start_trial
 from skills.cell import Cell, load_cell, require_simulation
+from skills.errors import ConfigError
 from skills.files import save_figure_atomic, write_atomic
 from skills.rl.qtable import choose_policy, new_table
 from skills.robot.mujoco import taught_robot
@@ -123,33 +125,34 @@ class _Worker:
 
     def run(self, job: tuple[str, str, int]) -> Trial:
         row, board, trial = job
-        rng = np.random.default_rng(trial_seed(self.seed, row, board, trial))
+        root, setup = self.prepare(job)
+        meter = RunMeter(self.robot.state().time)
+        status, _ = tick_until_done(root, self.robot, setup, TRIAL_CAP, TREE_PERIOD, meter)
         if self.study == "ablation":
-            return self._ablation(row, trial, rng)
-        return self._comparison(row, board, trial, rng)
-
-    def _ablation(self, row: str, trial: int, rng: np.random.Generator) -> Trial:
-        cell, robot = self.cell, self.robot
-        start_trial(robot, cell, rng, moved=False, view=self.teach.T_detailed)
-        py_trees.blackboard.Blackboard.clear()
-        node = fine_insert_node(cell.rl.eval_max_steps, **ablation_literals(row))
-        table = self.random_table() if row == "random_rl" else self.table
-        meter = RunMeter(robot.state().time)
-        status, _ = _tick(node, robot, cell, rng, self.teach, table, meter)
-        return self._record(row, "-", trial, status, meter, node.feedback_message)
-
-    def _comparison(self, row, board, trial, rng) -> Trial:
-        robot = self.robot
-        # The comparison has no step limit, only the trial's time cap (as the paper's).
-        unlimited = dataclasses.replace(self.cell.rl, eval_max_steps=1000)
-        cell = dataclasses.replace(self.cell, rl=unlimited)
-        start_trial(robot, cell, rng, moved=board == "moved")
-        py_trees.blackboard.Blackboard.clear()
-        root = load_tree(resources.tree("insert" if row == "full" else f"baselines/{row}"))
-        meter = RunMeter(robot.state().time)
-        status, _ = _tick(root, robot, cell, rng, self.teach, self.table, meter)
-        reason = "" if status is Status.SUCCESS else failure_message(root)
+            reason = root.feedback_message
+        else:
+            reason = "" if status is Status.SUCCESS else failure_message(root)
         return self._record(row, board, trial, status, meter, reason)
+
+    def prepare(self, job: tuple[str, str, int]) -> tuple[py_trees.behaviour.Behaviour, dict]:
+        """Start one trial: the cell reset and posed as the row and board say, the tree built;
+        return the tree and its runtime objects (the trial's rng among them)."""
+        row, board, trial = job
+        rng = np.random.default_rng(trial_seed(self.seed, row, board, trial))
+        py_trees.blackboard.Blackboard.clear()
+        if self.study == "ablation":
+            cell, table = self.cell, self.random_table() if row == "random_rl" else self.table
+            start_trial(self.robot, cell, rng, moved=False, view=self.teach.T_detailed)
+            py_trees.blackboard.Blackboard.clear()
+            root = fine_insert_node(cell.rl.eval_max_steps, **ablation_literals(row))
+        else:
+            # The comparison has no step limit, only the trial's time cap (as the paper's).
+            unlimited = dataclasses.replace(self.cell.rl, eval_max_steps=1000)
+            cell, table = dataclasses.replace(self.cell, rl=unlimited), self.table
+            start_trial(self.robot, cell, rng, moved=board == "moved")
+            py_trees.blackboard.Blackboard.clear()
+            root = load_tree(resources.tree("insert" if row == "full" else f"baselines/{row}"))
+        return root, {"cell": cell, "rng": rng, "teach": self.teach, "policy": table}
 
     def _record(self, row, board, trial, status, meter: RunMeter, reason) -> Trial:
         steps, presses = attempt_counts()
@@ -174,11 +177,6 @@ class _Worker:
             " ".join(f"{v * 1000:.3f}" for v in truth.grasp_offset),
             "" if status is Status.SUCCESS else reason,
         )
-
-
-def _tick(root, robot, cell, rng, teach, table, meter) -> tuple[Status, float]:
-    setup = {"cell": cell, "rng": rng, "teach": teach, "policy": table}
-    return tick_until_done(root, robot, setup, TRIAL_CAP, TREE_PERIOD, meter)
 
 
 _WORKER: _Worker | None = None
@@ -388,3 +386,92 @@ def bar_chart(study: str, rows: list[dict], path: Path, title: str) -> Path:
     save_figure_atomic(fig, path)
     plt.close(fig)
     return path
+
+
+def parse_job(text: str, study: str) -> tuple[str, str, int]:
+    """Read a trial's name, ``ROW:BOARD:TRIAL`` (an ablation's board is ``-``), as
+    :func:`replay_command` writes it.
+
+    Raises:
+        ConfigError: not a trial of ``study``, with what is.
+    """
+    rows = ABLATION_ROWS if study == "ablation" else COMPARISON_ROWS
+    boards = ("-",) if study == "ablation" else ("fixed", "moved")
+    parts = text.split(":")
+    if len(parts) != 3 or parts[0] not in rows or parts[1] not in boards or not parts[2].isdigit():
+        raise ConfigError(
+            f"--replay {text}: a trial is ROW:BOARD:TRIAL, ROW one of {', '.join(rows)}, BOARD "
+            f"one of {', '.join(boards)}, TRIAL a number from 0 (e.g. {rows[-1]}:{boards[-1]}:3)"
+        )
+    return parts[0], parts[1], int(parts[2])
+
+
+def replay_command(study: str, cell: Cell, seed: int, trial: Trial, policy: str | None) -> str:
+    """The one line that runs a study's trial again, alone, with a run folder and its page."""
+    line = [
+        "tools/evaluate.py", "--study", study, "--cell", str(cell.path), "--seed", str(seed),
+        "--replay", f"{trial.row}:{trial.board}:{trial.trial}",
+    ]  # fmt: skip
+    return shlex.join(line + (["--policy", policy] if policy else []))
+
+
+def replay_trial(
+    study: str,
+    cell: Cell,
+    seed: int,
+    job: tuple[str, str, int],
+    runs_root: Path,
+    policy: str | None = None,
+    video: bool = False,
+    command: list[str] | None = None,
+) -> tuple[Trial, Path]:
+    """Run one trial of a study again, as the study ran it (the same start, the same draws),
+    with a run folder: its log, pictures and page; return its row and the folder."""
+    from skills.apps.runner import JsonLog, finish_run_folder, run_tree
+    from skills.files import new_folder
+    from skills.sim.video import SceneVideo
+
+    require_simulation(cell)
+    worker = _Worker(str(cell.path), policy, study, seed)
+    row, board, trial = job
+    root, setup = worker.prepare(job)
+    robot = worker.robot
+    name = f"{study}-{cell.name}-seed{seed}-{row}-{board.strip('-') or 'board'}-{trial}"
+    run_dir = new_folder(Path(runs_root), name)
+    header = {"cell": str(cell.path), "study": study, "seed": seed, "trial": list(job)}
+    log = JsonLog(run_dir / "log.jsonl", header)
+    film = SceneVideo(robot, run_dir / "run.webm") if video else None
+    meter_start = robot.state().time
+    try:
+        result = run_tree(
+            root, robot, setup, max_sim_s=TRIAL_CAP, log=log, replay=run_dir / "tree.btlog",
+            views=run_dir / "steps", video=film,
+        )  # fmt: skip
+    finally:
+        log.close()
+    status = Status.SUCCESS if result.status == "SUCCESS" else Status.FAILURE
+    reason = root.feedback_message if study == "ablation" else result.message
+    record = worker._record(row, board, trial, status, _Met(result, meter_start), reason)
+    summary = {**asdict(record), "message": result.message, "cycle_s": record.cycle_s,
+               "max_contact_force_n": record.max_force_n}  # fmt: skip
+    again = command or shlex.split(replay_command(study, cell, seed, record, policy))
+    finish_run_folder(run_dir, summary, root, cell, command=again)
+    robot.close()
+    return record, run_dir
+
+
+class _Met:
+    """A finished run's figures where a trial's row reads them from a RunMeter."""
+
+    def __init__(self, result, start: float):
+        self.start = start
+        self._result = result
+
+    def phase_seconds(self) -> dict:
+        return self._result.phases
+
+    def path_m(self) -> float:
+        return self._result.path_m
+
+    def jerk(self) -> float:
+        return self._result.jerk

@@ -119,6 +119,11 @@ class ResidualRLFineInsert(SkillNode):
     def __init__(self, name: str, behaviour_class_name: str | None = None, **kwargs):
         super().__init__(name=name, behaviour_class_name=behaviour_class_name, **kwargs)
         self.step_records: list[dict] = []  # one a step since initialise (a new list each run)
+        # with keep_views (a run's report asks for it), each step's frame and fitted features:
+        # (RGB image, inlier pixels) or None where the frame gave no fit
+        self.keep_views = False
+        self.step_views: list = []
+        self._view = None
 
     def initialise(self) -> None:
         """Start at step 0 with the seated pose estimated from the board correction."""
@@ -139,6 +144,7 @@ class ResidualRLFineInsert(SkillNode):
         self._return = 0.0
         # one record a step, for the run's log and report (skills.apps.runner reads them)
         self.step_records: list[dict] = []
+        self.step_views: list = []
         self._learner = as_policy(self.policy)
         self._write(False)
         self.start_deadline(self.param("timeout"))
@@ -169,6 +175,7 @@ class ResidualRLFineInsert(SkillNode):
         position lines the edge up with the opening whatever the small tilt.
         """
         frame, problem = self.capture_frame()
+        self._view = None
         if frame is None:  # no usable frame: go on from the last seen seat, as for a miss
             self._vision_misses += 1
             self._camera_problem = problem
@@ -181,6 +188,8 @@ class ResidualRLFineInsert(SkillNode):
                 self._vision_misses += 1
                 E_seated = inverse(self._T_seated) @ frame.pose_ee_in_base
             else:
+                if self.keep_views:
+                    self._view = (frame.rgb, found.pixels_current)
                 E = ee_error_from_camera(found.T_cstar_c, frame.T_cam_ee)
                 E_seated = inverse(self.teach.d_x_s) @ E
                 self._T_seated = frame.pose_ee_in_base @ inverse(E_seated)
@@ -267,6 +276,8 @@ class ResidualRLFineInsert(SkillNode):
                 "depth_mm": round(self._depth() * 1000, 3),
             }
         )
+        if self.keep_views:
+            self.step_views.append(self._view)
         return running(
             self,
             f"step {self._steps}: state {self._state}, action {NAMES[action]}, "

@@ -37,7 +37,17 @@ def main(argv=None, prog: str | None = None) -> int:
         help="assembly: each fine insert stops at its cell's rl.eval_max_steps, as tools/run.py "
         "runs the tree (default: no step limit, as the comparison study)",
     )
+    parser.add_argument(
+        "--replay",
+        metavar="ROW:BOARD:TRIAL",
+        help="run one trial of the study again, alone, as the study ran it, with a run folder "
+        "and its page (the study's page lists the line for each failed trial)",
+    )
+    parser.add_argument("--runs", type=Path, default=Path("runs"), help="--replay: run folders")
+    parser.add_argument("--video", action="store_true", help="--replay: film the cell too")
     args = parser.parse_args(argv)
+    if args.video and not args.replay:
+        parser.error("--video films a replayed trial: give --replay ROW:BOARD:TRIAL")
     if args.trials < 1 or args.workers < 1:
         parser.error("--trials and --workers must be positive")
     if args.step_limit and args.study != "assembly":
@@ -60,6 +70,8 @@ def main(argv=None, prog: str | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     note_first_compile()
+    if args.replay:
+        return _replay(args, cell)
     stem = args.out / f"{args.study}-{cell.name}-seed{args.seed}"
     try:
         with writing(stem, "study"):
@@ -84,15 +96,57 @@ def _study(args, cell, stem) -> int:
         stem.with_suffix(".json"), args.study, cell, args.seed, args.trials, rows, wall
     )
     studies.bar_chart(args.study, rows, stem.with_suffix(".png"), f"{cell.name}: {args.study}")
+    from dataclasses import asdict
+
+    from skills.apps.report import study_report
+
+    failed = [
+        (asdict(t), studies.replay_command(args.study, cell, args.seed, t, args.policy))
+        for t in trials
+        if not t.success
+    ]
+    title = f"{cell.name}: {args.study}, seed {args.seed}, {args.trials} trials a row"
+    again = ["tools/evaluate.py", "--study", args.study, "--cell", str(cell.path), "--trials",
+             str(args.trials), "--seed", str(args.seed)]  # fmt: skip
+    again += ["--policy", args.policy] if args.policy else []
+    study_report(stem.with_suffix(".html"), title, rows, stem.with_suffix(".png"), failed, again)
     print(table)
     print(
         f"{len(trials)} trials in {wall:.0f} s; table {stem}.md, trials {stem}.csv, "
-        f"summary {stem}.json, chart {stem}.png"
+        f"summary {stem}.json, chart {stem}.png, page {stem}.html"
     )
     print(studies.force_check(rows, limit))
     if args.json:
         print_json({"rows": rows, "wall_s": round(wall, 1)})
     return 0
+
+
+def _replay(args, cell) -> int:
+    """``--replay ROW:BOARD:TRIAL``: one trial again, with its run folder and page."""
+    from skills.apps import studies
+    from skills.errors import SkillsError
+
+    try:
+        job = studies.parse_job(args.replay, args.study)
+        trial, folder = studies.replay_trial(
+            args.study, cell, args.seed, job, args.runs, args.policy, args.video
+        )
+    except SkillsError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    verdict = "SEATED" if trial.seated_truth else "NOT SEATED"
+    says = "seated" if trial.success else f"not seated ({trial.reason})"
+    print(
+        f"{verdict}: {args.study} trial {args.replay}, seed {args.seed}: the robot says {says}; "
+        f"{trial.steps} steps, {trial.presses} presses, cycle {trial.cycle_s:.2f} s, peak "
+        f"contact force {trial.max_force_n:.1f} N"
+    )
+    print(f"run folder: {folder} (report.html, log.jsonl, tree.btlog, wrench.png, tree.png)")
+    if args.json:
+        from dataclasses import asdict
+
+        print_json({**asdict(trial), "run_dir": str(folder)})
+    return 0 if trial.success else 1
 
 
 def _assembly_study(args) -> int:

@@ -22,7 +22,7 @@ from skills.apps.cli import (
     tool,
 )
 
-RUN_FILES = "log.jsonl, tree.btlog, wrench.png, tree.png, summary.json"  # a run folder's
+RUN_FILES = "report.html, log.jsonl, tree.btlog, wrench.png, tree.png, summary.json"  # a run's
 
 
 def port_number(text: str) -> int:
@@ -87,6 +87,11 @@ def _args(argv, prog=None):
         "first runs on a real cell go slowly",
     )
     parser.add_argument(
+        "--video",
+        action="store_true",
+        help="film the simulated cell from a scene camera: run.webm, in the run's report.html",
+    )
+    parser.add_argument(
         "--groot",
         nargs="?",
         type=port_number,
@@ -105,6 +110,8 @@ def _args(argv, prog=None):
         parser.error("--check checks a tree file: give one (and no --demo)")
     if args.cell is None and not args.check:
         parser.error("--cell is required: a cell file, or a shipped cell's name (ram, ssd, pcie)")
+    if args.video and (args.robot == "franka" or args.demo):
+        parser.error("--video films the simulated cell: a tree run in simulation (no --demo)")
     if args.groot is not None and args.demo:
         parser.error("--groot watches a tree; --demo runs none")
     if (args.tree is None) == (args.demo is None):
@@ -320,6 +327,8 @@ def _tree(cell, args) -> int:
             motion_only=args.motion_only,
             groot=args.groot,
             on_step=_step_line,
+            video=args.video,
+            command=_again(args),
         )
     except SkillsError as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -381,6 +390,17 @@ def _tree(cell, args) -> int:
         )
         print_json({k: getattr(result, k) for k in keys})
     return outcome_code(result.success, result.fault)
+
+
+def _again(args) -> list[str]:
+    """The tools/run.py line that runs this simulated run again."""
+    line = ["tools/run.py", str(args.tree), "--cell", str(args.cell), "--seed", str(args.seed)]
+    for flag, on in (("--fixed-board", args.fixed_board), ("--motion-only", args.motion_only)):
+        line += [flag] if on else []
+    for option, value in (("--policy", args.policy), ("--teach", args.teach)):
+        line += [option, str(value)] if value else []
+    line += ["--speed", str(args.speed)] if args.speed != 1.0 else []
+    return line + [x for f in args.fault for x in ("--fault", f)]
 
 
 def _step_line(node: str, step: dict) -> None:
