@@ -3,12 +3,18 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from skills.apps import studies
+from skills.errors import ConfigError
 
 
 def test_trial_seeds_are_distinct_and_depend_only_on_their_coordinates():
@@ -27,14 +33,17 @@ def test_trial_seeds_are_distinct_and_depend_only_on_their_coordinates():
 
 @pytest.mark.sim
 def test_ablation_runs_every_row_and_writes_its_outputs(ram_cell, tmp_path):
-    trials, wall = studies.run_study("ablation", ram_cell, 1, 0, 1, policy="hand-made")
+    path = tmp_path / "t.csv"
+    trials, wall = studies.run_study("ablation", ram_cell, 1, 0, 1, "hand-made", path)
     rows = studies.summarise(trials, ram_cell.safety.max_force)
     assert [r["name"] for r in rows] == list(studies.ABLATION_ROWS)
     assert all(r["trials"] == 1 for r in rows)
     table = studies.markdown("ablation", rows)
     assert "| full |" in table and "179" in table  # the paper's figure beside ours
-    path = studies.write_csv(trials, tmp_path / "t.csv")
     assert path.read_text().startswith("# made with: skills ")  # the versions, first
+    assert path.read_text().splitlines()[1] == (
+        "# study=ablation cell=ram seed=0 trials=1 policy=hand-made"
+    )
     records = studies.read_csv(path)
     assert len(records) == 5 and {"success", "seated_truth", "max_force_n"} <= records[0].keys()
     assert [r["row"] for r in records] == list(studies.ABLATION_ROWS)
@@ -107,3 +116,64 @@ def test_parts_that_slip_into_the_opening_stay_under_the_force_limit(ram_cell):
     comparison = studies._Worker(str(ROOT / "cells" / "ram.yaml"), None, "comparison", 0)
     spiral = comparison.run(("teach_spiral", "fixed", 19))
     assert spiral.success and spiral.max_force_n < ram_cell.safety.max_force
+
+
+def _study_argv(out, *more):
+    return [sys.executable, "tools/evaluate.py", "--study", "ablation", "--cell", "ram",
+            "--trials", "1", "--workers", "2", "--out", str(out), *more]  # fmt: skip
+
+
+@pytest.mark.sim
+def test_a_study_killed_and_resumed_writes_the_same_csv_byte_for_byte(tmp_path):
+    whole = tmp_path / "whole"
+    subprocess.run(_study_argv(whole), cwd=ROOT, check=True, capture_output=True, timeout=600)
+    expected = (whole / "ablation-ram-seed0.csv").read_bytes()
+    assert expected.count(b"\n") == 3 + 5  # two comments, the columns, five trials
+
+    out = tmp_path / "killed"
+    csv_path = out / "ablation-ram-seed0.csv"
+    proc = subprocess.Popen(
+        _study_argv(out), cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        start_new_session=True,  # its pool's workers with it, for the kill
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline:  # two trials written: kill it mid-study
+            if csv_path.exists() and csv_path.read_bytes().count(b"\n") >= 3 + 2:
+                break
+            time.sleep(0.05)
+        os.killpg(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait(timeout=30)
+    written = csv_path.read_bytes()
+    assert written != expected and expected.startswith(written[: written.rfind(b"\n") + 1])
+    subprocess.run(
+        _study_argv(out, "--resume"), cwd=ROOT, check=True, capture_output=True, timeout=600
+    )
+    assert csv_path.read_bytes() == expected
+    assert (out / "ablation-ram-seed0.md").exists()
+
+
+def test_resuming_another_studys_csv_is_refused(ram_cell, tmp_path):
+    path = tmp_path / "t.csv"
+    log = studies.TrialLog(path, "ablation", ram_cell, 0, 1, None)
+    log.open(studies.study_jobs("ablation", 1), resume=False)
+    log.close()
+    other = studies.TrialLog(path, "ablation", ram_cell, 1, 1, None)  # another seed
+    with pytest.raises(ConfigError, match="not the CSV of this study as it runs now"):
+        other.open(studies.study_jobs("ablation", 1), resume=True)
+
+
+def test_a_trial_reads_back_from_its_row_as_it_was(ram_cell, tmp_path):
+    trial = studies.Trial(
+        "full", "moved", 3, "0-4-2-3", True, True, 4, 3, 7.512, 33.25, 0.118, 0.05, 1.0213,
+        1.5, "move=1.900 press=1.700", "0.1 -0.2 0.0", 'a "quoted", reason',
+    )  # fmt: skip
+    jobs = [("full", "moved", 3)]
+    log = studies.TrialLog(tmp_path / "t.csv", "comparison", ram_cell, 0, 4, None)
+    log.open(jobs, resume=False)
+    log.append(trial)
+    log.close()
+    again = studies.TrialLog(tmp_path / "t.csv", "comparison", ram_cell, 0, 4, None)
+    assert again.open(jobs, resume=True) == [trial]
+    again.close()

@@ -191,27 +191,125 @@ def _run(job) -> Trial:
     return _WORKER.run(job)
 
 
+def study_jobs(study: str, trials: int) -> list[tuple[str, str, int]]:
+    """Every trial of a study, (row, board, trial), in the order its CSV lists them."""
+    boards = ("-",) if study == "ablation" else ("fixed", "moved")
+    rows = ABLATION_ROWS if study == "ablation" else COMPARISON_ROWS
+    return [(row, board, t) for board in boards for row in rows for t in range(trials)]
+
+
 def run_study(
-    study: str, cell: Cell, trials: int, seed: int, workers: int, policy: str | None = None
+    study: str,
+    cell: Cell,
+    trials: int,
+    seed: int,
+    workers: int,
+    policy: str | None = None,
+    csv_path: Path | None = None,
+    resume: bool = False,
 ) -> tuple[list[Trial], float]:
     """Run every trial of ``study`` in ``workers`` processes; return the trials (in order).
 
+    With ``csv_path`` each trial's row is appended to that CSV, flushed, as it ends
+    (:class:`TrialLog`); with ``resume`` the trials already there are read back, not run
+    again, so a study stopped any way, even killed, ends with the CSV an unbroken one makes.
+
     Raises:
-        ConfigError: the cell lacks what the simulator needs (:func:`require_simulation`).
+        ConfigError: the cell lacks what the simulator needs (:func:`require_simulation`),
+            or the CSV to resume is another study's.
     """
     require_simulation(cell)  # here, not once in every worker
-    boards = ("-",) if study == "ablation" else ("fixed", "moved")
-    rows = ABLATION_ROWS if study == "ablation" else COMPARISON_ROWS
-    jobs = [(row, board, t) for board in boards for row in rows for t in range(trials)]
+    jobs = study_jobs(study, trials)
+    log = None if csv_path is None else TrialLog(csv_path, study, cell, seed, trials, policy)
+    done: list[Trial] = log.open(jobs, resume) if log is not None else []
     args = (str(cell.path), policy, study, seed)
     wall = time.perf_counter()
-    done: list[Trial] = []
-    with WorkerPool(workers, _init, (args,)) as pool:
-        for trial in pool.imap(_run, jobs):
-            done.append(trial)
-            _progress(len(done), len(jobs), wall)
+    try:
+        with WorkerPool(workers, _init, (args,)) as pool:
+            for trial in pool.imap(_run, jobs[len(done) :]):
+                done.append(trial)
+                if log is not None:
+                    log.append(trial)
+                _progress(len(done), len(jobs), wall)
+    finally:
+        if log is not None:
+            log.close()
     sys.stderr.write("\n")
     return done, time.perf_counter() - wall
+
+
+class TrialLog:
+    """A study's CSV as it is made: two comment lines (the versions; the study), the columns,
+    then a row a trial, appended and flushed as each ends, in the study's order.
+
+    Raises (:meth:`open`):
+        ConfigError: resuming a CSV of another study, other versions, or other trials.
+    """
+
+    def __init__(self, path: Path, study: str, cell: Cell, seed: int, trials: int, policy):
+        self.path = Path(path)
+        what = f"study={study} cell={cell.name} seed={seed} trials={trials}"
+        self.head = (
+            f"# {VERSIONS_PREFIX}{versions_line()}\n"
+            + f"# {what} policy={policy or 'the cell' + chr(39) + 's'}\n"
+            + ",".join(f.name for f in fields(Trial))
+            + "\r\n"  # the csv module ends its rows so
+        )
+        self._f = None
+
+    def open(self, jobs: list, resume: bool) -> list[Trial]:
+        """Start the CSV, or with ``resume`` read back the trials it holds (a row cut short
+        by a kill is dropped, to be run again); return those trials."""
+        done: list[Trial] = []
+        if resume and self.path.exists():
+            text = self.path.read_bytes().decode("utf-8")
+            if not text.startswith(self.head):
+                raise ConfigError(
+                    f"{self.path}: not the CSV of this study as it runs now (its first lines "
+                    "name another study, seed, trial count, policy or versions); run it "
+                    "without --resume to start again"
+                )
+            body = text[len(self.head) :]
+            complete = body[: body.rfind("\n") + 1]  # up to the last whole row
+            for row in csv.DictReader(
+                io.StringIO(complete), fieldnames=[f.name for f in fields(Trial)]
+            ):
+                done.append(_trial_from_row(row))
+            expected = [(t.row, t.board, t.trial) for t in done]
+            if expected != jobs[: len(done)]:
+                raise ConfigError(f"{self.path}: its rows are not this study's trials in order")
+            self._f = open(self.path, "r+", newline="")  # noqa: SIM115 (appended to, then closed)
+            self._f.seek(len((self.head + complete).encode("utf-8")))
+            self._f.truncate()
+        else:
+            self._f = open(self.path, "w", newline="")  # noqa: SIM115
+            self._f.write(self.head)
+            self._f.flush()
+        self._writer = csv.DictWriter(self._f, fieldnames=[f.name for f in fields(Trial)])
+        return done
+
+    def append(self, trial: Trial) -> None:
+        """Append one trial's row, flushed to the system at once."""
+        self._writer.writerow(asdict(trial))
+        self._f.flush()
+
+    def close(self) -> None:
+        if self._f is not None:
+            self._f.close()
+            self._f = None
+
+
+def _trial_from_row(row: dict) -> Trial:
+    """A trial read back from its CSV row (the row's text, each field to its type)."""
+    values = {}
+    for f in fields(Trial):
+        text = row[f.name]
+        kind = {"bool": bool, "int": int, "float": float}.get(str(f.type), str)
+        if kind is bool:
+            values[f.name] = text == "True"
+        else:
+            values[f.name] = kind(text)
+    return Trial(**values)
 
 
 def _progress(done: int, total: int, wall: float) -> None:
@@ -330,20 +428,8 @@ def markdown(study: str, rows: list[dict]) -> str:
     return "\n".join(lines) + f"\n\n{VERSIONS_PREFIX}{versions_line()}\n"
 
 
-def write_csv(trials: list[Trial], path: Path) -> Path:
-    """Write every trial, atomically; the first line is a comment with the versions
-    (:func:`read_csv` skips it, as ``pandas.read_csv(path, comment="#")`` does)."""
-    buffer = io.StringIO()
-    buffer.write(f"# {VERSIONS_PREFIX}{versions_line()}\n")
-    writer = csv.DictWriter(buffer, fieldnames=[f.name for f in fields(Trial)])
-    writer.writeheader()
-    for t in trials:
-        writer.writerow(asdict(t))
-    return write_atomic(path, buffer.getvalue())
-
-
 def read_csv(path: Path) -> list[dict]:
-    """Read a study's trials (:func:`write_csv`) as dicts of strings."""
+    """Read a study's trials (its CSV, :class:`TrialLog`) as dicts of strings."""
     with open(path, newline="") as f:
         return list(csv.DictReader(line for line in f if not line.startswith("#")))
 

@@ -43,6 +43,12 @@ def main(argv=None, prog: str | None = None) -> int:
         help="run one trial of the study again, alone, as the study ran it, with a run folder "
         "and its page (the study's page lists the line for each failed trial)",
     )
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="go on with a study stopped part-way: the trials its CSV holds are kept, the rest "
+        "run (each trial's row is written as it ends)",
+    )
     parser.add_argument("--runs", type=Path, default=Path("runs"), help="--replay: run folders")
     parser.add_argument("--video", action="store_true", help="--replay: film the cell too")
     args = parser.parse_args(argv)
@@ -55,7 +61,7 @@ def main(argv=None, prog: str | None = None) -> int:
     # imported once the arguments are good: --help and a bad argument answer at once,
     # without loading MuJoCo and numba
     from skills.apps.cli import load_cell_or_report, note_first_compile
-    from skills.errors import BusyError, SkillsError
+    from skills.errors import BusyError, ConfigError, SkillsError
     from skills.files import writing
     from skills.teach_data import load_teach
 
@@ -76,7 +82,7 @@ def main(argv=None, prog: str | None = None) -> int:
     try:
         with writing(stem, "study"):
             return _study(args, cell, stem)
-    except BusyError as exc:
+    except (BusyError, ConfigError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
 
@@ -84,14 +90,14 @@ def main(argv=None, prog: str | None = None) -> int:
 def _study(args, cell, stem) -> int:
     from skills.apps import studies
 
+    csv_path = stem.with_suffix(".csv")
     trials, wall = studies.run_study(
-        args.study, cell, args.trials, args.seed, args.workers, args.policy
+        args.study, cell, args.trials, args.seed, args.workers, args.policy, csv_path, args.resume
     )
     limit = cell.safety.max_force
     rows = studies.summarise(trials, limit)
     table = studies.markdown(args.study, rows)
     studies.write_atomic(stem.with_suffix(".md"), table)
-    studies.write_csv(trials, stem.with_suffix(".csv"))
     studies.write_json(
         stem.with_suffix(".json"), args.study, cell, args.seed, args.trials, rows, wall
     )
