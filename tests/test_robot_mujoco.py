@@ -473,3 +473,23 @@ def test_the_cards_edge_has_rounded_corners_and_keeps_its_outline(ram_cell, ram_
     half_t = ram_cell.part.thickness / 2
     assert max(abs(m.geom_pos[i][1]) + m.geom_size[i][0] for i in capsules) == pytest.approx(half_t)
     assert m.body_mass[m.body("part").id] == pytest.approx(ram_cell.part.mass)
+
+
+@pytest.mark.sim
+@pytest.mark.parametrize("name", ["ram", "ssd", "pcie"])
+def test_one_render_pass_gives_the_renderers_two_passes_bit_for_bit(name, request):
+    from skills.cell import load_cell
+    from skills.robot.mujoco import taught_robot
+    from skills.teach_data import load_teach
+    from tests.conftest import ROOT
+
+    cell = load_cell(ROOT / "cells" / f"{name}.yaml")
+    teach = load_teach(cell)
+    with taught_robot(cell, teach.robot_seed) as robot:
+        for view in (teach.T_global, teach.T_detailed):  # the board far, and the slot near
+            robot.reset_to_pose(view)
+            rgb, depth = robot.camera._render()
+            rgb_2, depth_2 = robot.camera._render_by_renderer()
+            assert rgb.dtype == rgb_2.dtype and depth.dtype == depth_2.dtype
+            assert np.array_equal(rgb, rgb_2) and np.array_equal(depth, depth_2)
+            assert (depth > 0).mean() > 0.5

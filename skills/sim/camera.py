@@ -63,10 +63,36 @@ class SimCamera:
         self._renderer: mujoco.Renderer | None = None
 
     def _render(self) -> tuple[np.ndarray, np.ndarray]:
+        """Render the colour and the depth image in one pass and read both back at once.
+
+        ``mujoco.Renderer`` renders and reads the two separately (its depth pass in
+        segmentation colours): the same pixels, bit for bit (tests/test_sim.py), for twice the
+        rendering and the read-back.
+        """
         if self._renderer is None:
             self._renderer = mujoco.Renderer(
                 self.model, self.cell.camera.height, self.cell.camera.width
             )
+        r = self._renderer
+        r.update_scene(self.data, camera=self.cam_id)
+        rgb = np.empty((r.height, r.width, 3), np.uint8)
+        z = np.empty((r.height, r.width), np.float32)
+        mujoco.mjr_render(r._rect, r.scene, r._mjr_context)
+        mujoco.mjr_readPixels(rgb, z, r._rect, r._mjr_context)
+        return np.flipud(rgb), np.flipud(self._metric_depth(z))
+
+    def _metric_depth(self, z: np.ndarray) -> np.ndarray:
+        """The depth buffer (reversed Z, as MuJoCo renders) to distance along the axis [m], as
+        ``mujoco.Renderer`` converts it (in float64, then float32)."""
+        extent = self.model.stat.extent
+        far = np.float32(self.model.vis.map.zfar * extent)
+        near = np.float32(self.model.vis.map.znear * extent)
+        c = np.float32(-0.5) * (-(far + near) / (far - near)) - np.float32(0.5)
+        d = np.float32(-0.5) * (-(np.float32(2) * far * near) / (far - near))
+        return (d / (z.astype(np.float64) + c)).astype(np.float32)
+
+    def _render_by_renderer(self) -> tuple[np.ndarray, np.ndarray]:
+        """The two passes of ``mujoco.Renderer`` (what :meth:`_render` is tested against)."""
         r = self._renderer
         r.update_scene(self.data, camera=self.cam_id)
         rgb = r.render().copy()
