@@ -19,12 +19,18 @@ def main(argv=None, prog: str | None = None) -> int:
     parser = ToolParser(prog=prog, description=__doc__)
     parser.add_argument(
         "what",
-        choices=["robot", "vision", "franka", "soak"],
+        choices=["robot", "vision", "franka", "soak", "trial"],
         help="robot: loop speed, tick time, RGB-D frame time; vision: locate time per frame; "
         "franka: the real backend's loop timing at --host; soak: --trials insertions in one "
-        "process",
+        "process; trial: where a study trial's time goes, per fine-insert step (20 trials, or "
+        "--trials)",
     )
-    parser.add_argument("--trials", type=positive_int, default=1000, help="soak: insertions")
+    parser.add_argument(
+        "--trials",
+        type=positive_int,
+        default=1000,
+        help="soak: insertions; trial: ablation trials (there 20 unless given)",
+    )
     parser.add_argument(
         "--host",
         help="franka: the robot's (or franky-sim's) address; default: start franky-sim here",
@@ -73,6 +79,10 @@ def main(argv=None, prog: str | None = None) -> int:
     note_first_compile(real_arm=args.what == "franka")
     if args.what == "vision":
         figures = bench_vision(cell)
+    elif args.what == "trial":
+        from skills.apps.bench_trial import bench_trial
+
+        figures = bench_trial(cell, trials=args.trials if args.trials != 1000 else 20)
     elif args.what == "soak":
         from skills.apps.bench import bench_soak
 
