@@ -360,3 +360,15 @@ def test_draw_located_gives_a_png_ready_picture(frames, global_keyframe):
     assert image.shape[0] > h and image.shape[1] == 2 * w
     ok, png = cv2.imencode(".png", image[..., ::-1])
     assert ok and len(png) > 1000
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_a_frames_spread_is_numpys_std(seed):
+    from skills.vision.frames import _std
+
+    rng = np.random.default_rng(seed)
+    image = rng.integers(0, 256, (48, 64, 3), dtype=np.uint8)
+    image[:, : int(rng.integers(0, 64))] = rng.integers(0, 256)  # part of it flat
+    assert _std(image) == pytest.approx(float(image.std()), abs=1e-9)
+    flat = np.full((48, 64, 3), 7, np.uint8)
+    assert _std(flat) == pytest.approx(0.0, abs=1e-9)
