@@ -136,6 +136,8 @@ def test_a_run_over_the_force_limit_says_so_in_its_verdict_and_summary(monkeypat
         ("run", ["--demo", "robot", "--cell", "ram", "--video"], "--video films the simulated"),
         ("evaluate", ["--study", "ablation", "--cell", "ram", "--video"],
          "--video films a replayed trial"),
+        ("evaluate", ["--study", "assembly", "--cell", "assembly", "--replay", "full:-:1"],
+         "are for the ablation and the comparison"),
     ],
 )  # fmt: skip
 def test_video_is_for_a_simulated_run(name, argv, says, capsys):

@@ -205,6 +205,8 @@ def test_a_client_follows_a_tree_over_the_protocol_tick_by_tick():
             assert board["watched"]["steps"] == 3 and board["ROOT"] == board["watched"]
             assert client.ask(b"B") == [b"error", b"must be 2 parts message"]
             assert client.ask(b"I", b"{}")[0] == b"error"  # breakpoints are not offered
+            assert client.ask(b"D")[1] == b"[]"  # so there are none to list
+            assert len(client.ask(b"A")) == len(client.ask(b"X")) == 1  # as Groot2 leaves
             client.sock.send_multipart([b"xy"])
             assert client.sock.recv_multipart() == [b"error", b"wrong request header"]
         finally:

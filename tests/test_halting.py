@@ -40,6 +40,10 @@ PUSH_HELD = 3.0  # [N] at most 1 mm of lag at 3000 N/m
 # [N] the same at once on the Franka backend, whose loop runs on in real time between the hold
 # and the read: a few ms at up to 0.7 m/s (0.7 m/s x 4 ms x 3000 N/m = 8.4 N)
 REAL_TIME_LAG = 10.0
+# Settled, the push is the spring's pull back to where the arm stopped, K times its offset: up
+# to 10 % over it (on the real-time loop the two are read a tick apart) and 0.5 N besides.
+SPRING_SLACK = 1.1
+SPRING_FLOOR = 0.5  # [N]
 SETTLE = 1.0  # [s] robot time after the halt before the arm is checked again
 CONTACT_AFTER = 5.0  # [N] true contact force after the halt (a 25 N press's fifth; measured 0.9)
 STILL = 0.005  # [m/s] the tool point's speed after SETTLE
@@ -84,8 +88,11 @@ def check_held(robot, at: np.ndarray, truth: bool = True, at_once: float = PUSH_
     robot.advance(SETTLE)
     state = robot.state()
     assert np.linalg.norm(state.twist_ee_in_base[:3]) < STILL
-    assert np.linalg.norm(state.pose_ee_in_base[:3, 3] - at) < BACK_TO_HALT
-    assert robot.commanded_push() < PUSH_HELD
+    off = float(np.linalg.norm(state.pose_ee_in_base[:3, 3] - at))
+    assert off < BACK_TO_HALT
+    # nothing but the spring's pull back to where it stopped: no push of its own
+    stiffness = robot.cell.controller.translational_stiffness
+    assert robot.commanded_push() <= stiffness * off * SPRING_SLACK + SPRING_FLOOR
     if truth:
         assert np.linalg.norm(robot.truth().contact_wrench_ee[:3]) < CONTACT_AFTER
 

@@ -40,6 +40,7 @@ from skills.trees.export import nodes, tree_xml
 PROTOCOL = 2  # groot2_protocol.h, kProtocolID
 HEADER = struct.Struct("<BBI")  # protocol, request type, request id
 FULLTREE, STATUS, BLACKBOARD = b"T", b"S", b"B"
+REMOVE_ALL_HOOKS, DISABLE_ALL_HOOKS, HOOKS_DUMP = b"A", b"X", b"D"
 IDLE, RUNNING, SUCCESS, FAILURE = 0, 1, 2, 3
 CODES = {
     Status.INVALID: IDLE,
@@ -178,6 +179,10 @@ class Groot2Publisher:
             names = [n for n in parts[1].decode("utf-8", "replace").split(";") if n]
             dump = {n: board for n in names if n in (self.tree_id, ROOT_BLACKBOARD, "")}
             return [head, self._msgpack.packb(dump)]
+        if kind in (REMOVE_ALL_HOOKS, DISABLE_ALL_HOOKS):  # Groot2 says so before it leaves
+            return [head]
+        if kind == HOOKS_DUMP:
+            return [head, b"[]"]  # no breakpoints: none to list
         return [b"error", b"Request not recognized (breakpoints and recording are not offered)"]
 
     def _serve(self) -> None:

@@ -117,8 +117,8 @@ def run_insertion(
             }
 
         setup = {"cell": cell, "rng": rng, "teach": teach, "policy": table}
-        film = SceneVideo(robot, run_dir / "run.webm") if video else None
         try:
+            film = SceneVideo(robot, run_dir / "run.webm") if video else None
             result = run_tree(
                 root,
                 robot,

@@ -8,7 +8,10 @@ With one worker the jobs run in this process, with no pool to start.
 from __future__ import annotations
 
 import multiprocessing
+import os
 from collections.abc import Callable, Iterable, Iterator
+
+from skills.errors import SkillsError
 
 
 class WorkerPool:
@@ -40,3 +43,89 @@ class WorkerPool:
         if self._pool is not None:
             self._pool.__exit__(*exc)
             self._pool = None
+
+
+class RayPool:
+    """The same on a Ray cluster: ``workers`` long-lived actors, each set up once by
+    ``initializer(*initargs)`` (the compile, the model, the teach data loaded once), the
+    jobs handed to whichever is free, the results given back in job order.
+
+    Args:
+        address: the cluster's (``ray start --head`` prints it; ``auto``: the one this machine
+            is part of); None starts a local one here, unless this process has one already.
+
+    Raises:
+        SkillsError: Ray is not installed (the ``ray`` extra), or the cluster cannot be
+            reached.
+    """
+
+    def __init__(self, workers: int, initializer: Callable, initargs: tuple, address=None):
+        self.workers, self.address = workers, address
+        self._initializer, self._initargs = initializer, initargs
+        self._actors: list = []
+        self._started = False
+
+    def __enter__(self) -> RayPool:
+        ray = _ray()
+        if not ray.is_initialized():
+            env = {"MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}  # every node renders headless
+            try:
+                ray.init(
+                    address=self.address,
+                    runtime_env={"env_vars": env},
+                    log_to_driver=False,
+                    include_dashboard=False,
+                )
+            except (ConnectionError, RuntimeError, ValueError) as exc:
+                raise SkillsError(
+                    f"--executor ray: no Ray cluster at {self.address}: {exc}"
+                ) from None
+            self._started = True
+        actor = ray.remote(num_cpus=1)(_Actor)
+        self._actors = [
+            actor.remote(self._initializer, self._initargs) for _ in range(self.workers)
+        ]
+        return self
+
+    def imap(self, function: Callable, jobs: Iterable) -> Iterator:
+        """Yield ``function(job)`` for every job, in job order, as each one is done."""
+        from ray.util import ActorPool
+
+        pool = ActorPool(self._actors)
+        return pool.map(lambda actor, job: actor.run.remote(function, job), list(jobs))
+
+    def __exit__(self, *exc) -> None:
+        ray = _ray()
+        for actor in self._actors:
+            ray.kill(actor)
+        self._actors = []
+        if self._started:
+            ray.shutdown()
+            self._started = False
+
+
+class _Actor:
+    """One Ray worker: set up once, then job after job."""
+
+    def __init__(self, initializer: Callable, initargs: tuple):
+        initializer(*initargs)
+
+    def run(self, function: Callable, job):
+        return function(job)
+
+
+def _ray():
+    try:
+        import ray
+    except ImportError:
+        raise SkillsError(
+            "--executor ray needs Ray: pip install 'skills[ray]' (on every node of the cluster)"
+        ) from None
+    return ray
+
+
+def worker_pool(executor: str, workers: int, initializer: Callable, initargs: tuple, address=None):
+    """The pool an ``--executor`` names: ``local`` (processes here) or ``ray``."""
+    if executor == "ray":
+        return RayPool(workers, initializer, initargs, address)
+    return WorkerPool(workers, initializer, initargs)

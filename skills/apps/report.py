@@ -21,6 +21,7 @@ from matplotlib.colors import to_hex
 
 from skills.apps.metrics import PHASES
 from skills.apps.plots import PHASE_COLOURS, read_log
+from skills.apps.runner import view_name
 from skills.files import write_atomic
 
 STYLE = """
@@ -50,6 +51,10 @@ document.querySelectorAll("video").forEach(function (v) {
 """
 
 
+class Markup(str):
+    """Text that is already HTML (a picture, a code span): put in a table as it is."""
+
+
 def _colour(phase: str) -> str:
     return to_hex(PHASE_COLOURS.get(phase, (0.8, 0.8, 0.8, 1.0)))
 
@@ -76,7 +81,7 @@ def _table(rows: list[dict], columns: list[str] | None = None) -> str:
 
 
 def _cell(value) -> str:
-    if isinstance(value, str) and value.startswith("<"):  # already markup (an image)
+    if isinstance(value, Markup):
         return value
     if isinstance(value, float):
         return f"{value:g}"
@@ -118,12 +123,12 @@ def _timeline(record: dict | None) -> str:
 def _steps(log: list[dict], views: Path) -> str:
     rows = []
     for record in (r["step"] for r in log if "step" in r):
-        name = "".join(c if c.isalnum() else "-" for c in record["node"])
-        picture = views / f"{name}-{record['step']:03d}.jpg"
+        picture = views / view_name(record["node"], record)
         s_x, s_y, _ = record["visual_error_mm"]
         rows.append(
             {
                 "node": record["node"],
+                "attempt": record.get("attempt", 1),
                 "step": record["step"],
                 "t [s]": record["t"],
                 "state": str(tuple(record["state"])),
@@ -132,7 +137,10 @@ def _steps(log: list[dict], views: Path) -> str:
                 "visual error x, y [mm]": f"{s_x:+.2f}, {s_y:+.2f}",
                 "depth [mm]": record["depth_mm"],
                 "camera frame, fitted features": (
-                    f'<img src="{_data_uri(picture, "image/jpeg")}" alt="step {record["step"]}">'
+                    Markup(
+                        f'<img src="{_data_uri(picture, "image/jpeg")}" '
+                        f'alt="step {record["step"]}">'
+                    )
                     if picture.exists()
                     else "no fit"
                 ),
@@ -266,7 +274,7 @@ def study_report(
             "steps": t["steps"],
             "cycle s": t["cycle_s"],
             "why": t["reason"],
-            "replay": f"<code>{html.escape(line)}</code>",
+            "replay": Markup(f"<code>{html.escape(line)}</code>"),
         }
         for t, line in failed
     ]

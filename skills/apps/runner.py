@@ -186,15 +186,19 @@ def run_tree(
         video: what films the run, fed the robot time after every tick (``tick(t)``) and
             closed at the end (:class:`skills.sim.video.SceneVideo`).
     """
-    tree = py_trees.trees.BehaviourTree(root)
-    tree.setup(timeout=py_trees.common.Duration.INFINITE, robot=robot, **setup)
-    watchers = _Watchers(root, robot.state().time, replay, groot, on_step, views, video)
+    watchers = None
     try:
+        watchers = _Watchers(root, robot.state().time, replay, groot, on_step, views, video)
+        tree = py_trees.trees.BehaviourTree(root)
+        tree.setup(timeout=py_trees.common.Duration.INFINITE, robot=robot, **setup)
         return _ticks(
             tree, root, robot, period, max_sim_s, log, on_change, truth, on_tick, watchers
         )
     finally:
-        watchers.close()
+        if watchers is not None:
+            watchers.close()
+        elif video is not None:  # the watchers never started: the film is still the caller's
+            video.close()
 
 
 class _Watchers:
@@ -231,7 +235,7 @@ class _Watchers:
             if self.views is not None:
                 for record, view in zip(records[done:], node.step_views[done:], strict=False):
                     if view is not None:
-                        _write_view(self.views, name, record["step"], *view)
+                        _write_view(self.views, view_name(name, record), *view)
             self.seen[id(node)] = (records, len(records))
         return out
 
@@ -252,7 +256,13 @@ class _Watchers:
 VIEW_WIDTH = 320  # [px] a step's frame in the report (half a 640 px camera frame)
 
 
-def _write_view(folder: Path, node: str, step: int, rgb: np.ndarray, pixels: np.ndarray) -> None:
+def view_name(node: str, record: dict) -> str:
+    """The file a fine-insert step's frame is written to: ``<node>-<attempt>-<step>.jpg``."""
+    name = "".join(c if c.isalnum() else "-" for c in node)
+    return f"{name}-{record.get('attempt', 1)}-{record['step']:03d}.jpg"
+
+
+def _write_view(folder: Path, file: str, rgb: np.ndarray, pixels: np.ndarray) -> None:
     """Write a step's frame with its fitted (inlier) features circled, as a small JPEG."""
     import cv2
 
@@ -263,8 +273,7 @@ def _write_view(folder: Path, node: str, step: int, rgb: np.ndarray, pixels: np.
         cv2.circle(image, (int(u), int(v)), 4, LINE_RGB[::-1], 1, cv2.LINE_AA)
     scale = VIEW_WIDTH / image.shape[1]
     small = cv2.resize(image, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
-    name = "".join(c if c.isalnum() else "-" for c in node)
-    cv2.imwrite(str(Path(folder) / f"{name}-{step:03d}.jpg"), small, [cv2.IMWRITE_JPEG_QUALITY, 80])
+    cv2.imwrite(str(Path(folder) / file), small, [cv2.IMWRITE_JPEG_QUALITY, 80])
 
 
 def _ticks(tree, root, robot, period, max_sim_s, log, on_change, truth, on_tick, watchers):
@@ -320,6 +329,7 @@ def _ticks(tree, root, robot, period, max_sim_s, log, on_change, truth, on_tick,
     else:
         robot.hold()
         tree.interrupt()
+        root.feedback_message = f"safety cap: {max_sim_s:.0f} s of robot time"
     message = (
         failure_message(root)
         if status != "SUCCESS"

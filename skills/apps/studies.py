@@ -28,7 +28,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from skills import resources
 from skills.apps.metrics import PHASES, RunMeter, wilson
-from skills.apps.pool import WorkerPool
+from skills.apps.pool import worker_pool
 from skills.apps.runner import TREE_PERIOD, attempt_counts, failure_message, tick_until_done
 from skills.apps.training import fine_insert_node
 from skills.apps.trial import start_trial
@@ -207,12 +207,16 @@ def run_study(
     policy: str | None = None,
     csv_path: Path | None = None,
     resume: bool = False,
+    executor: str = "local",
+    address: str | None = None,
 ) -> tuple[list[Trial], float]:
     """Run every trial of ``study`` in ``workers`` processes; return the trials (in order).
 
     With ``csv_path`` each trial's row is appended to that CSV, flushed, as it ends
     (:class:`TrialLog`); with ``resume`` the trials already there are read back, not run
     again, so a study stopped any way, even killed, ends with the CSV an unbroken one makes.
+    ``executor`` ``ray`` runs the trials on a Ray cluster at ``address``
+    (:class:`skills.apps.pool.RayPool`): the same trials, the same CSV.
 
     Raises:
         ConfigError: the cell lacks what the simulator needs (:func:`require_simulation`),
@@ -225,7 +229,7 @@ def run_study(
     args = (str(cell.path), policy, study, seed)
     wall = time.perf_counter()
     try:
-        with WorkerPool(workers, _init, (args,)) as pool:
+        with worker_pool(executor, workers, _init, (args,), address) as pool:
             for trial in pool.imap(_run, jobs[len(done) :]):
                 done.append(trial)
                 if log is not None:
@@ -513,22 +517,27 @@ def replay_trial(
 ) -> tuple[Trial, Path]:
     """Run one trial of a study again, as the study ran it (the same start, the same draws),
     with a run folder: its log, pictures and page; return its row and the folder."""
+    require_simulation(cell)
+    worker = _Worker(str(cell.path), policy, study, seed)
+    with worker.robot:
+        return _replay(worker, study, cell, seed, job, Path(runs_root), policy, video, command)
+
+
+def _replay(worker, study, cell, seed, job, runs_root, policy, video, command):
     from skills.apps.runner import JsonLog, finish_run_folder, run_tree
     from skills.files import new_folder
     from skills.sim.video import SceneVideo
 
-    require_simulation(cell)
-    worker = _Worker(str(cell.path), policy, study, seed)
     row, board, trial = job
     root, setup = worker.prepare(job)
     robot = worker.robot
     name = f"{study}-{cell.name}-seed{seed}-{row}-{board.strip('-') or 'board'}-{trial}"
-    run_dir = new_folder(Path(runs_root), name)
+    run_dir = new_folder(runs_root, name)
     header = {"cell": str(cell.path), "study": study, "seed": seed, "trial": list(job)}
     log = JsonLog(run_dir / "log.jsonl", header)
-    film = SceneVideo(robot, run_dir / "run.webm") if video else None
-    meter_start = robot.state().time
+    start = robot.state().time
     try:
+        film = SceneVideo(robot, run_dir / "run.webm") if video else None
         result = run_tree(
             root, robot, setup, max_sim_s=TRIAL_CAP, log=log, replay=run_dir / "tree.btlog",
             views=run_dir / "steps", video=film,
@@ -537,12 +546,17 @@ def replay_trial(
         log.close()
     status = Status.SUCCESS if result.status == "SUCCESS" else Status.FAILURE
     reason = root.feedback_message if study == "ablation" else result.message
-    record = worker._record(row, board, trial, status, _Met(result, meter_start), reason)
-    summary = {**asdict(record), "message": result.message, "cycle_s": record.cycle_s,
-               "max_contact_force_n": record.max_force_n}  # fmt: skip
+    record = worker._record(row, board, trial, status, _Met(result, start), reason)
+    truth = robot.truth()
+    summary = {
+        **asdict(record),
+        "message": result.message,
+        "max_contact_force_n": record.max_force_n,
+        "inserted_depth_mm": round(truth.inserted_depth * 1000, 3),
+        "policy": setup["policy"].made_by,
+    }
     again = command or shlex.split(replay_command(study, cell, seed, record, policy))
     finish_run_folder(run_dir, summary, root, cell, command=again)
-    robot.close()
     return record, run_dir
 
 

@@ -124,6 +124,7 @@ class ResidualRLFineInsert(SkillNode):
         self.keep_views = False
         self.step_views: list = []
         self._view = None
+        self.attempt = 0  # runs of the node so far (a retry or a repeat runs it again)
 
     def initialise(self) -> None:
         """Start at step 0 with the seated pose estimated from the board correction."""
@@ -145,6 +146,7 @@ class ResidualRLFineInsert(SkillNode):
         # one record a step, for the run's log and report (skills.apps.runner reads them)
         self.step_records: list[dict] = []
         self.step_views: list = []
+        self.attempt += 1
         self._learner = as_policy(self.policy)
         self._write(False)
         self.start_deadline(self.param("timeout"))
@@ -266,6 +268,7 @@ class ResidualRLFineInsert(SkillNode):
         self._steps += 1
         self.step_records.append(
             {
+                "attempt": self.attempt,
                 "step": self._steps,
                 "t": round(self.now(), 4),
                 "state": list(self._state),

@@ -54,7 +54,11 @@ class SceneVideo:
             )
         if not self._writer.isOpened():
             raise SkillsError(f"{self.path}: OpenCV cannot write WebM (VP8) video here")
-        self._renderer = mujoco.Renderer(robot.model, SIZE[1], SIZE[0])
+        try:
+            self._renderer = mujoco.Renderer(robot.model, SIZE[1], SIZE[0])
+        except BaseException:
+            self._writer.release()
+            raise
         self._camera = mujoco.MjvCamera()
         self._camera.lookat = robot.slot_pose()[:3, 3] + np.array([0.0, 0.0, LOOK_UP])
         self._camera.distance, self._camera.azimuth = DISTANCE, AZIMUTH

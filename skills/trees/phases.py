@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import enum
+
 import py_trees
 
 from skills.errors import ConfigError
@@ -54,22 +56,26 @@ def structure(root: py_trees.behaviour.Behaviour) -> tuple:
         root: a tree built by :func:`load_tree` (or any py_trees tree of port nodes).
 
     Returns:
-        Nested tuples: ``(type, name, memory, children)`` for a composite, ``(type, name,
-        num_failures or None, (child,))`` for a decorator, ``(type, name, wiring)`` for a
-        node, with ``(port, "=", repr(literal))`` or ``(port, "->", key)`` per given port.
+        Nested tuples: ``(type, name, memory (a Parallel's policy), children)`` for a
+        composite, ``(type, name, its count, time or policy as text, (child,))`` for a
+        decorator, ``(type, name, wiring)`` for a node, with ``(port, "=", repr(literal))`` or
+        ``(port, "->", key)`` per given port (a built-in leaf: its duration, if it has one).
     """
     base = UUID.sub("", root.name).rpartition(".")[2]
     if isinstance(root, py_trees.composites.Composite):
         kind = "Selector" if isinstance(root, py_trees.composites.Selector) else type(root).__name__
         memory = getattr(root, "memory", None)
+        if isinstance(root, py_trees.composites.Parallel):  # its policy in place of memory
+            memory = type(root.policy).__name__
         return (kind, base, memory, tuple(structure(c) for c in root.children))
     if isinstance(root, py_trees.decorators.Decorator):
-        counts = ("num_failures", "num_success", "duration", "delay")
+        counts = ("num_failures", "num_success", "duration", "delay", "policy")
         extra = next((getattr(root, k) for k in counts if hasattr(root, k)), None)
+        extra = extra.name if isinstance(extra, enum.Enum) else extra  # RunOnce's policy
         return (type(root).__name__, base, extra, (structure(root.decorated),))
     client = getattr(root, "blackboard_client", None)
-    if client is None:  # a built-in leaf (AlwaysSuccess, Sleep): no ports
-        return (type(root).__name__, base, ())
+    if client is None:  # a built-in leaf (AlwaysSuccess, Sleep): no ports, maybe a duration
+        return (type(root).__name__, base, (("duration", "=", getattr(root, "duration", None)),))
     wiring = []
     for port in sorted({*root.input_ports(), *root.output_ports()}):
         target = client.remappings.get(client.absolute_name(port), "")

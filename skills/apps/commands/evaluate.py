@@ -23,7 +23,21 @@ def main(argv=None, prog: str | None = None) -> int:
     )
     parser.add_argument("--trials", type=int, default=200, help="trials per row (and board)")
     parser.add_argument("--seed", type=non_negative_int, default=0, help="seed of the whole study")
-    parser.add_argument("--workers", type=int, default=2, help="processes")
+    parser.add_argument(
+        "--workers", type=int, default=2, help="processes (with --executor ray: actors)"
+    )
+    parser.add_argument(
+        "--executor",
+        choices=["local", "ray"],
+        default="local",
+        help="local: a pool of processes here; ray: actors on a Ray cluster (the ray extra; "
+        "docs/cluster.md)",
+    )
+    parser.add_argument(
+        "--address",
+        help="--executor ray: the cluster's address (ray start --head prints it; auto: this "
+        "machine's cluster); none: a local Ray started for the study",
+    )
     parser.add_argument("--policy", help="policy file or 'hand-made' (default: the cell's)")
     parser.add_argument("--out", type=Path, default=Path("runs/studies"), help="output folder")
     parser.add_argument(
@@ -52,6 +66,12 @@ def main(argv=None, prog: str | None = None) -> int:
     parser.add_argument("--runs", type=Path, default=Path("runs"), help="--replay: run folders")
     parser.add_argument("--video", action="store_true", help="--replay: film the cell too")
     args = parser.parse_args(argv)
+    if args.address and args.executor != "ray":
+        parser.error("--address is for --executor ray")
+    if args.study == "assembly" and (args.replay or args.video or args.resume):
+        parser.error("--replay, --video and --resume are for the ablation and the comparison")
+    if args.executor == "ray" and args.study == "assembly":
+        parser.error("--executor ray runs the ablation and the comparison (the assembly: local)")
     if args.video and not args.replay:
         parser.error("--video films a replayed trial: give --replay ROW:BOARD:TRIAL")
     if args.trials < 1 or args.workers < 1:
@@ -61,7 +81,7 @@ def main(argv=None, prog: str | None = None) -> int:
     # imported once the arguments are good: --help and a bad argument answer at once,
     # without loading MuJoCo and numba
     from skills.apps.cli import load_cell_or_report, note_first_compile
-    from skills.errors import BusyError, ConfigError, SkillsError
+    from skills.errors import SkillsError
     from skills.files import writing
     from skills.teach_data import load_teach
 
@@ -82,7 +102,7 @@ def main(argv=None, prog: str | None = None) -> int:
     try:
         with writing(stem, "study"):
             return _study(args, cell, stem)
-    except (BusyError, ConfigError) as exc:
+    except SkillsError as exc:  # busy, another study's CSV, no Ray cluster
         print(f"error: {exc}", file=sys.stderr)
         return 2
 
@@ -92,7 +112,16 @@ def _study(args, cell, stem) -> int:
 
     csv_path = stem.with_suffix(".csv")
     trials, wall = studies.run_study(
-        args.study, cell, args.trials, args.seed, args.workers, args.policy, csv_path, args.resume
+        args.study,
+        cell,
+        args.trials,
+        args.seed,
+        args.workers,
+        args.policy,
+        csv_path,
+        args.resume,
+        args.executor,
+        args.address,
     )
     limit = cell.safety.max_force
     rows = studies.summarise(trials, limit)

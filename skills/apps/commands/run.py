@@ -406,10 +406,11 @@ def _again(args) -> list[str]:
 def _step_line(node: str, step: dict) -> None:
     """A fine-insert step as it starts, one terminal line."""
     s_x, s_y, _ = step["visual_error_mm"]
+    which = f", attempt {step['attempt']}" if step.get("attempt", 1) > 1 else ""
     print(
-        f"  {node}, step {step['step']}: state {tuple(step['state'])}, action {step['action']}, "
-        f"alpha {step['alpha']:.2f}, visual error ({s_x:+.2f}, {s_y:+.2f}) mm, depth "
-        f"{step['depth_mm']:.2f} mm",
+        f"  {node}{which}, step {step['step']}: state {tuple(step['state'])}, action "
+        f"{step['action']}, alpha {step['alpha']:.2f}, visual error ({s_x:+.2f}, {s_y:+.2f}) "
+        f"mm, depth {step['depth_mm']:.2f} mm",
         flush=True,
     )
 
@@ -429,10 +430,10 @@ def _assembly(path, args) -> int:
     from skills.assembly import load_assembly
     from skills.errors import SkillsError
 
-    if args.robot == "franka" or args.demo or args.motion_only:
+    if args.robot == "franka" or args.demo or args.motion_only or args.video:
         print(
             "error: an assembly runs in simulation, as a whole tree (no --robot franka, "
-            "--demo or --motion-only yet)",
+            "--demo, --motion-only or --video yet)",
             file=sys.stderr,
         )
         return 2
@@ -456,6 +457,8 @@ def _assembly(path, args) -> int:
             from skills import resources
 
             args.tree = resources.find("trees", args.tree)
+            if _key_warnings(args.tree):
+                return 2
         result = run_assembly(
             assembly,
             args.tree,
