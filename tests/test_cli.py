@@ -155,3 +155,18 @@ def test_a_replayed_trial_is_named_row_board_trial(text):
         parse_job(text, "ablation")
     assert parse_job("no_rl:-:7", "ablation") == ("no_rl", "-", 7)
     assert parse_job("full:moved:0", "comparison") == ("full", "moved", 0)
+
+
+def test_the_line_that_runs_a_run_again_keeps_its_options():
+    from skills.apps.commands.run import _again, _args
+
+    argv = ["insert", "--cell", "ram", "--robot", "franka", "--host", "10.0.0.2", "--speed", "0.2",
+            "--motion-only", "--camera", "realsense"]  # fmt: skip
+    line = _again(_args(argv))
+    assert line[:3] == ["tools/run.py", "insert", "--cell"]
+    for part in (["--robot", "franka"], ["--host", "10.0.0.2"], ["--speed", "0.2"],
+                 ["--camera", "realsense"], ["--motion-only"]):  # fmt: skip
+        assert " ".join(part) in " ".join(line)
+    sim = _again(_args(["insert", "--cell", "ram", "--seed", "7", "--fault", "wrench_spikes=50"]))
+    assert sim == ["tools/run.py", "insert", "--cell", "ram", "--seed", "7", "--fault",
+                   "wrench_spikes=50"]  # fmt: skip

@@ -247,6 +247,7 @@ def run_assembly(
     cap: float = MAX_SIM_S,
     groot: int | None = None,
     on_step: Callable | None = None,
+    command: list[str] | None = None,
 ) -> AssemblyResult:
     """Run an assembly tree once on a fresh simulated cell; write the run folder.
 
@@ -267,6 +268,7 @@ def run_assembly(
         cap: the run's robot-time cap [s].
         groot: serve the running tree to Groot2 on this port (``--groot``).
         on_step: called with (node name, record) as each fine-insert step starts.
+        command: the command line that runs it again, for its report.
 
     Raises:
         SkillsError: bad tree, missing teach data or policy (the message says what to run).
@@ -355,8 +357,9 @@ def run_assembly(
         from skills.apps.report import run_report
         from skills.versions import versions
 
-        again = ["tools/run.py", str(tree_path), "--cell", str(assembly.path), "--seed", str(seed)]
-        again += [] if moved else ["--fixed-board"]
+        again = command or ["tools/run.py", str(tree_path), "--cell", str(assembly.path)]
+        if command is None:
+            again += ["--seed", str(seed)] + ([] if moved else ["--fixed-board"])
         run_report(run_dir, {**asdict(outcome), "versions": versions()}, again)
     return outcome
 

@@ -92,6 +92,7 @@ def run_on_franka(
     teach_dir: Path | None = None,
     groot: int | None = None,
     on_step: Callable | None = None,
+    command: list[str] | None = None,
 ) -> HardwareResult:
     """Run the tree once on the Franka at ``host``; write the run folder.
 
@@ -103,6 +104,8 @@ def run_on_franka(
         teach_dir: the teach data to use (default: the cell's own).
         groot: serve the running tree to Groot2 on this port (``--groot``).
         on_step: called with (node name, record) as each fine-insert step starts.
+        command: the command line that runs it again, for its report (default: the
+            ``tools/run.py`` line of these arguments).
 
     Raises:
         SkillsError: bad tree, missing teach data or policy, no robot or camera at the address.
@@ -161,10 +164,11 @@ def run_on_franka(
         result.jerk,
         result.phases,
     )
-    again = ["tools/run.py", str(tree_path), "--cell", str(cell.path), "--robot", "franka",
-             "--host", host, "--camera", camera]  # fmt: skip
-    again += ["--policy", policy] if policy else []
-    again += ["--teach", str(teach_dir)] if teach_dir else []
-    again += ["--motion-only"] if motion_only else []
+    again = command or ["tools/run.py", str(tree_path), "--cell", str(cell.path), "--robot",
+                        "franka", "--host", host, "--camera", camera]  # fmt: skip
+    if command is None:
+        again += ["--policy", policy] if policy else []
+        again += ["--teach", str(teach_dir)] if teach_dir else []
+        again += ["--motion-only"] if motion_only else []
     finish_run_folder(run_dir, asdict(outcome), root, cell, command=again)
     return outcome

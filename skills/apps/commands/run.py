@@ -286,6 +286,7 @@ def _franka(cell, args) -> int:
             teach_dir=args.teach,
             groot=args.groot,
             on_step=_step_line,
+            command=_again(args),
         )
     except SkillsError as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -393,8 +394,12 @@ def _tree(cell, args) -> int:
 
 
 def _again(args) -> list[str]:
-    """The tools/run.py line that runs this simulated run again."""
-    line = ["tools/run.py", str(args.tree), "--cell", str(args.cell), "--seed", str(args.seed)]
+    """The tools/run.py line that runs this run again (on the arm: its address and camera)."""
+    line = ["tools/run.py", str(args.tree), "--cell", str(args.cell)]
+    if args.robot == "franka":
+        line += ["--robot", "franka", "--host", args.host, "--camera", args.camera]
+    else:
+        line += ["--seed", str(args.seed)]
     for flag, on in (("--fixed-board", args.fixed_board), ("--motion-only", args.motion_only)):
         line += [flag] if on else []
     for option, value in (("--policy", args.policy), ("--teach", args.teach)):
@@ -470,6 +475,7 @@ def _assembly(path, args) -> int:
             empty=tuple(faults["empty_pocket"]),
             drop=(faults["dropped_part"] or [""])[0],
             groot=args.groot,
+            command=_again(args),
             on_step=_step_line,
         )
     except SkillsError as exc:
