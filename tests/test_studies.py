@@ -177,3 +177,30 @@ def test_a_trial_reads_back_from_its_row_as_it_was(ram_cell, tmp_path):
     again = studies.TrialLog(tmp_path / "t.csv", "comparison", ram_cell, 0, 4, None)
     assert again.open(jobs, resume=True) == [trial]
     again.close()
+
+
+@pytest.mark.sim
+def test_a_study_on_a_local_ray_cluster_writes_the_local_pools_csv(ram_cell, tmp_path):
+    import ray
+
+    ray.init(
+        num_cpus=2, include_dashboard=False, log_to_driver=False, object_store_memory=10**8
+    )  # a local cluster of two CPUs, started here
+    try:
+        on_ray, _ = studies.run_study(
+            "ablation", ram_cell, 1, 0, 2, csv_path=tmp_path / "ray.csv", executor="ray"
+        )
+    finally:
+        ray.shutdown()
+    local, _ = studies.run_study("ablation", ram_cell, 1, 0, 2, csv_path=tmp_path / "local.csv")
+    assert on_ray == local  # trial for trial
+    assert (tmp_path / "ray.csv").read_bytes() == (tmp_path / "local.csv").read_bytes()
+
+
+def test_ray_missing_is_said_so(monkeypatch):
+    from skills.apps.pool import RayPool
+    from skills.errors import SkillsError
+
+    monkeypatch.setitem(sys.modules, "ray", None)
+    with pytest.raises(SkillsError, match=r"pip install 'skills\[ray\]'"), RayPool(2, print, ()):
+        pass

@@ -7,6 +7,7 @@ With one worker the jobs run in this process, with no pool to start.
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
 from collections.abc import Callable, Iterable, Iterator
@@ -63,24 +64,10 @@ class RayPool:
         self.workers, self.address = workers, address
         self._initializer, self._initargs = initializer, initargs
         self._actors: list = []
-        self._started = False
 
     def __enter__(self) -> RayPool:
-        ray = _ray()
-        if not ray.is_initialized():
-            env = {"MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}  # every node renders headless
-            try:
-                ray.init(
-                    address=self.address,
-                    runtime_env={"env_vars": env},
-                    log_to_driver=False,
-                    include_dashboard=False,
-                )
-            except (ConnectionError, RuntimeError, ValueError) as exc:
-                raise SkillsError(
-                    f"--executor ray: no Ray cluster at {self.address}: {exc}"
-                ) from None
-            self._started = True
+        self._cluster = ray_cluster(self.address)
+        ray = self._cluster.__enter__()
         actor = ray.remote(num_cpus=1)(_Actor)
         self._actors = [
             actor.remote(self._initializer, self._initargs) for _ in range(self.workers)
@@ -99,9 +86,36 @@ class RayPool:
         for actor in self._actors:
             ray.kill(actor)
         self._actors = []
-        if self._started:
+        self._cluster.__exit__(*exc)
+
+
+@contextlib.contextmanager
+def ray_cluster(address: str | None = None):
+    """Connect to the Ray cluster at ``address`` (None: start a local one) unless this process
+    is connected already; yield the ``ray`` module; disconnect if it connected.
+
+    Raises:
+        SkillsError: Ray is not installed, or the cluster cannot be reached.
+    """
+    ray = _ray()
+    started = False
+    if not ray.is_initialized():
+        env = {"MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}  # every node renders headless
+        try:
+            ray.init(
+                address=address,
+                runtime_env={"env_vars": env},
+                log_to_driver=False,
+                include_dashboard=False,
+            )
+        except (ConnectionError, RuntimeError, ValueError) as exc:
+            raise SkillsError(f"--executor ray: no Ray cluster at {address}: {exc}") from None
+        started = True
+    try:
+        yield ray
+    finally:
+        if started:
             ray.shutdown()
-            self._started = False
 
 
 class _Actor:

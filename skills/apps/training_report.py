@@ -151,3 +151,39 @@ def _running_mean(ax, values: np.ndarray, window: int, color: str, label: str) -
             color=color,
             label=label,
         )
+
+
+def train_on_ray(jobs: list, settings: tuple, address: str | None = None) -> list[str]:
+    """Train each (cell, seed, policy file) of ``jobs`` as a task of its own on a Ray cluster
+    (``settings``: episodes, max steps, fresh, workers, reward, teach folder, as
+    :func:`train_and_save` takes them); return the summaries in job order. The tables are
+    those a local run of the same job makes.
+
+    Raises:
+        SkillsError: Ray is not installed, the cluster cannot be reached, or a task failed.
+    """
+    from skills.apps.pool import ray_cluster
+
+    episodes, max_steps, fresh, workers, reward, teach = settings
+    with ray_cluster(address) as ray:
+        task = ray.remote(num_cpus=workers)(_train_task)
+        refs = [
+            task.remote(str(cell.path), episodes, max_steps or cell.rl.max_steps, seed,
+                        None if out is None else str(out), fresh, workers, reward,
+                        None if teach is None else str(teach))  # fmt: skip
+            for cell, seed, out in jobs
+        ]
+        try:
+            return ray.get(refs)
+        except ray.exceptions.RayTaskError as exc:
+            raise SkillsError(f"a training task failed on the cluster: {exc}") from None
+
+
+def _train_task(cell_path, episodes, max_steps, seed, out, fresh, workers, reward, teach) -> str:
+    """One Ray task: train one cell with one seed, the policy written where it would be here."""
+    from skills.cell import load_cell
+
+    cell = load_cell(cell_path)
+    out = None if out is None else Path(out)
+    teach = None if teach is None else Path(teach)
+    return train_and_save(cell, episodes, max_steps, seed, out, fresh, workers, reward, teach)
