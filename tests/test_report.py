@@ -91,7 +91,7 @@ def test_a_study_page_lists_its_failures_and_the_line_replays_one(tmp_path):
 
     out = tmp_path / "studies"
     argv = ["--study", "ablation", "--cell", "ram", "--trials", "1", "--out", str(out)]
-    assert main([*argv, "--workers", "2"]) == 0
+    assert main([*argv, "--workers", "1"]) == 0
     page = out / "ablation-ram-seed0.html"
     text = page.read_text()
     self_contained(text)

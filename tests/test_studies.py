@@ -120,7 +120,7 @@ def test_parts_that_slip_into_the_opening_stay_under_the_force_limit(ram_cell):
 
 def _study_argv(out, *more):
     return [sys.executable, "tools/evaluate.py", "--study", "ablation", "--cell", "ram",
-            "--trials", "1", "--workers", "2", "--out", str(out), *more]  # fmt: skip
+            "--trials", "1", "--workers", "1", "--out", str(out), *more]  # fmt: skip
 
 
 @pytest.mark.sim
