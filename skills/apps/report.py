@@ -190,9 +190,20 @@ def run_report(run_dir: Path, summary: dict, command: list[str]) -> Path:
         f"<h1>Run {html.escape(run_dir.name)}</h1>"
         f'<p class="verdict {css}">{verdict}</p>'
         + _table([{"": k, " ": v} for k, v in facts])
-        + "<h2>Where the time went</h2>"
+        + _sections(run_dir, log, timeline, command, versions, "Force, moments and depth", film)
+    )
+    path = run_dir / "report.html"
+    write_atomic(path, _page(f"run {run_dir.name}", body))
+    return path
+
+
+def _sections(run_dir, log, timeline, command, versions, wrench: str, film: str = "") -> str:
+    """What every run's page shows below its verdict: the timeline, the wrench plots, the
+    steps, the tree, the film, the command and the versions."""
+    return (
+        "<h2>Where the time went</h2>"
         + _timeline(timeline)
-        + "<h2>Force, moments and depth</h2>"
+        + f"<h2>{wrench}</h2>"
         + "".join(_image(p, p.stem) for p in sorted(run_dir.glob("wrench*.png")))
         + "<h2>The fine insert's steps</h2>"
         + _steps(log, run_dir / "steps")
@@ -204,9 +215,6 @@ def run_report(run_dir: Path, summary: dict, command: list[str]) -> Path:
         + "<h2>Versions</h2>"
         + _table([{"": k, " ": v} for k, v in versions.items()])
     )
-    path = run_dir / "report.html"
-    write_atomic(path, _page(f"run {run_dir.name}", body))
-    return path
 
 
 def _assembly_report(run_dir, summary, command, log, timeline, result, header) -> Path:
@@ -218,18 +226,14 @@ def _assembly_report(run_dir, summary, command, log, timeline, result, header) -
         f"{'ASSEMBLED' if done else 'NOT ASSEMBLED'}: {summary.get('seated')} of {len(parts)} "
         f"parts seated</p><p>{html.escape(result.get('message', summary.get('message', '')))}</p>"
         + _table(parts)
-        + "<h2>Where the time went</h2>"
-        + _timeline(timeline)
-        + "<h2>Force, moments and depth, a part each</h2>"
-        + "".join(_image(p, p.stem) for p in sorted(run_dir.glob("wrench*.png")))
-        + "<h2>The fine insert's steps</h2>"
-        + _steps(log, run_dir / "steps")
-        + "<h2>The tree</h2>"
-        + _image(run_dir / "tree.png", "the tree, each node's last status")
-        + "<h2>Run it again</h2>"
-        + f"<pre>{html.escape(shlex.join(command))}</pre>"
-        + "<h2>Versions</h2>"
-        + _table([{"": k, " ": v} for k, v in (summary.get("versions") or {}).items()])
+        + _sections(
+            run_dir,
+            log,
+            timeline,
+            command,
+            summary.get("versions") or {},
+            "Force, moments and depth, a part each",
+        )  # fmt: skip
     )
     path = run_dir / "report.html"
     write_atomic(path, _page(f"assembly run {run_dir.name}", body))
