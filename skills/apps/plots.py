@@ -79,8 +79,8 @@ def plot_wrench(log_path: Path, out: Path, cell: Cell) -> Path:
         axes[1].axhline(thr, color="grey", lw=0.8, ls=":", label=f"+-{thr:g} Nm")
         _plot_depth(axes[2], log, records, t, cell)
     axes[0].set_ylabel("force, EE frame [N]")
-    axes[1].set_ylabel("moment about the edge, EE frame [Nm]")
-    axes[2].set_ylabel("inserted depth [mm]")
+    axes[1].set_ylabel("moment about the edge,\nEE frame [Nm]")
+    axes[2].set_ylabel("depth in the slot [mm]")
     axes[2].set_xlabel(f"robot time [s] (shaded: {shown})")
     for ax in axes:
         ax.legend(loc="upper left", fontsize=7, ncol=3)
@@ -99,8 +99,8 @@ def plot_wrench(log_path: Path, out: Path, cell: Cell) -> Path:
             fontsize=7,
             frameon=False,
         )
-    fig.suptitle(f"{cell.name}: contact wrench during the run")
-    fig.tight_layout()
+    fig.suptitle(f"{cell.name}: contact wrench and depth during the run")
+    fig.tight_layout(rect=(0, 0, 1, 0.95))  # room for the phases under the title
     save_figure_atomic(fig, out)
     plt.close(fig)
     return Path(out)

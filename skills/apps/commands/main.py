@@ -19,7 +19,7 @@ COMMANDS = {
     "teach": "teach a part: both views, g_x_d, a picture of the features",
     "train": "train the residual Q-table in simulation",
     "evaluate": "the paper's studies (ablation, comparison)",
-    "bench": "benchmarks: the 1 kHz loop, vision, the Franka backend, a soak",
+    "bench": "benchmarks: the 1 kHz loop, vision, the Franka backend, a soak, a study trial",
     "model": "the nodes' BehaviorTree.CPP model (TreeNodesModel) for Groot2, into XML trees",
 }
 
