@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import py_trees
 
-from skills.apps.runner import JsonLog, finish_run_folder, run_tree
+from skills.apps.runner import JsonLog, finish_run_folder, run_tree, watched
 from skills.cell import Cell
 from skills.files import new_folder
 from skills.rl.qtable import choose_policy
@@ -131,10 +131,7 @@ def run_on_franka(
                 setup,
                 log=log,
                 on_change=on_change,
-                replay=run_dir / "tree.btlog",
-                views=run_dir / "steps",
-                groot=groot,
-                on_step=on_step,
+                **watched(run_dir, groot, on_step),
             )
             timing = robot.timing()
             final = robot.state().pose_ee_in_base[:3, 3]

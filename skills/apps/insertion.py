@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import py_trees
 
-from skills.apps.runner import JsonLog, attempt_counts, finish_run_folder, run_tree
+from skills.apps.runner import JsonLog, attempt_counts, finish_run_folder, run_tree, watched
 from skills.apps.trial import start_trial
 from skills.cell import Cell, require_simulation
 from skills.files import new_folder
@@ -126,11 +126,8 @@ def run_insertion(
                 log=log,
                 on_change=on_change,
                 truth=truth,
-                replay=run_dir / "tree.btlog",
-                groot=groot,
-                on_step=on_step,
-                views=run_dir / "steps",
                 video=film,
+                **watched(run_dir, groot, on_step),
             )
         finally:
             log.close()

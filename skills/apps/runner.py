@@ -89,6 +89,18 @@ def _jsonable(value):
     return str(value)
 
 
+def watched(run_dir: Path, groot: int | None, on_step=None) -> dict:
+    """:func:`run_tree`'s arguments for a run with a folder: Groot2's replay log, each step's
+    frame, the live monitor (``groot``, a port or None) and the steps' lines."""
+    run_dir = Path(run_dir)
+    return {
+        "replay": run_dir / "tree.btlog",
+        "views": run_dir / "steps",
+        "groot": groot,
+        "on_step": on_step,
+    }
+
+
 def finish_run_folder(
     run_dir: Path, summary: dict, root, cell, wrench: bool = True, command: list | None = None
 ) -> None:
