@@ -489,7 +489,19 @@ def test_one_render_pass_gives_the_renderers_two_passes_bit_for_bit(name, reques
         for view in (teach.T_global, teach.T_detailed):  # the board far, and the slot near
             robot.reset_to_pose(view)
             rgb, depth = robot.camera._render()
-            rgb_2, depth_2 = robot.camera._render_by_renderer()
+            rgb_2, depth_2 = _two_passes(robot.camera)
             assert rgb.dtype == rgb_2.dtype and depth.dtype == depth_2.dtype
             assert np.array_equal(rgb, rgb_2) and np.array_equal(depth, depth_2)
             assert (depth > 0).mean() > 0.5
+
+
+def _two_passes(camera):
+    """The colour and the depth image as ``mujoco.Renderer`` gives them, a pass each."""
+    r = camera._renderer
+    r.update_scene(camera.data, camera=camera.cam_id)
+    rgb = r.render().copy()
+    r.enable_depth_rendering()
+    r.update_scene(camera.data, camera=camera.cam_id)
+    depth = r.render().astype(np.float32)
+    r.disable_depth_rendering()
+    return rgb, depth

@@ -132,7 +132,8 @@ class _Worker:
             reason = root.feedback_message
         else:
             reason = "" if status is Status.SUCCESS else failure_message(root)
-        return self._record(row, board, trial, status, meter, reason)
+        figures = (meter.phase_seconds(), meter.path_m(), meter.jerk())
+        return self._record(row, board, trial, status, meter.start, figures, reason)
 
     def prepare(self, job: tuple[str, str, int]) -> tuple[py_trees.behaviour.Behaviour, dict]:
         """Start one trial: the cell reset and posed as the row and board say, the tree built;
@@ -154,10 +155,11 @@ class _Worker:
             root = load_tree(resources.tree("insert" if row == "full" else f"baselines/{row}"))
         return root, {"cell": cell, "rng": rng, "teach": self.teach, "policy": table}
 
-    def _record(self, row, board, trial, status, meter: RunMeter, reason) -> Trial:
+    def _record(self, row, board, trial, status, start: float, figures, reason) -> Trial:
+        """The trial's row: ``figures`` are its (phases, path [m], jerk), from ``start`` [s]."""
         steps, presses = attempt_counts()
         truth = self.robot.truth()
-        phases = meter.phase_seconds()
+        phases, path_m, jerk = figures
         return Trial(
             row,
             board,
@@ -167,12 +169,12 @@ class _Worker:
             truth.seated(self.cell),
             steps,
             presses,
-            round(self.robot.state().time - meter.start, 3),
+            round(self.robot.state().time - start, 3),
             round(truth.max_contact_force, 2),
             round(truth.time_over_budget, 3),
             round(truth.longest_over_budget, 3),
-            round(meter.path_m(), 4),
-            round(meter.jerk(), 3),
+            round(path_m, 4),
+            round(jerk, 3),
             " ".join(f"{k}={v:.3f}" for k, v in phases.items()),
             " ".join(f"{v * 1000:.3f}" for v in truth.grasp_offset),
             "" if status is Status.SUCCESS else reason,
@@ -546,7 +548,8 @@ def _replay(worker, study, cell, seed, job, runs_root, policy, video, command):
         log.close()
     status = Status.SUCCESS if result.status == "SUCCESS" else Status.FAILURE
     reason = root.feedback_message if study == "ablation" else result.message
-    record = worker._record(row, board, trial, status, _Met(result, start), reason)
+    figures = (result.phases, result.path_m, result.jerk)
+    record = worker._record(row, board, trial, status, start, figures, reason)
     truth = robot.truth()
     summary = {
         **asdict(record),
@@ -558,20 +561,3 @@ def _replay(worker, study, cell, seed, job, runs_root, policy, video, command):
     again = command or shlex.split(replay_command(study, cell, seed, record, policy))
     finish_run_folder(run_dir, summary, root, cell, command=again)
     return record, run_dir
-
-
-class _Met:
-    """A finished run's figures where a trial's row reads them from a RunMeter."""
-
-    def __init__(self, result, start: float):
-        self.start = start
-        self._result = result
-
-    def phase_seconds(self) -> dict:
-        return self._result.phases
-
-    def path_m(self) -> float:
-        return self._result.path_m
-
-    def jerk(self) -> float:
-        return self._result.jerk

@@ -66,8 +66,8 @@ class SimCamera:
         """Render the colour and the depth image in one pass and read both back at once.
 
         ``mujoco.Renderer`` renders and reads the two separately (its depth pass in
-        segmentation colours): the same pixels, bit for bit (tests/test_sim.py), for twice the
-        rendering and the read-back.
+        segmentation colours): the same pixels, bit for bit (tests/test_robot_mujoco.py), for
+        twice the rendering and the read-back.
         """
         if self._renderer is None:
             self._renderer = mujoco.Renderer(
@@ -90,17 +90,6 @@ class SimCamera:
         c = np.float32(-0.5) * (-(far + near) / (far - near)) - np.float32(0.5)
         d = np.float32(-0.5) * (-(np.float32(2) * far * near) / (far - near))
         return (d / (z.astype(np.float64) + c)).astype(np.float32)
-
-    def _render_by_renderer(self) -> tuple[np.ndarray, np.ndarray]:
-        """The two passes of ``mujoco.Renderer`` (what :meth:`_render` is tested against)."""
-        r = self._renderer
-        r.update_scene(self.data, camera=self.cam_id)
-        rgb = r.render().copy()
-        r.enable_depth_rendering()
-        r.update_scene(self.data, camera=self.cam_id)
-        depth = r.render().astype(np.float32)
-        r.disable_depth_rendering()
-        return rgb, depth
 
     def capture(self, pose_ee_in_base: np.ndarray, time: float) -> RGBDFrame:
         """Render one frame with the cell's depth noise, dropout and range limits."""

@@ -47,29 +47,36 @@ class Builtin(typing.NamedTuple):
     refuse: Callable[[dict, int], str] = lambda args, count: ""
 
 
-def _now(node) -> float:
-    if node.robot is None:
-        raise SkillsError(f"{node.name}: counts robot time, but tree.setup() was not given 'robot'")
-    return node.robot.state().time
+class _RobotClock:
+    """What a built-in that counts robot time shares: the robot from ``tree.setup(robot=...)``
+    and its clock."""
+
+    robot = None
+
+    def setup(self, **kwargs) -> None:
+        self.robot = kwargs.get("robot")
+
+    def now(self) -> float:
+        if self.robot is None:
+            raise SkillsError(
+                f"{self.name}: counts robot time, but tree.setup() was not given 'robot'"
+            )
+        return self.robot.state().time
 
 
-class RobotTimeout(py_trees.decorators.Timeout):
+class RobotTimeout(_RobotClock, py_trees.decorators.Timeout):
     """BT.CPP's ``Timeout``: fail, and halt the child, once it has run ``msec`` of robot time
     (the halted node leaves the arm holding where it is, :meth:`SkillNode.terminate`)."""
 
     def __init__(self, name: str, child: py_trees.behaviour.Behaviour, msec: int):
         super().__init__(name=name, child=child, duration=msec / 1000.0)
-        self.robot = None
-
-    def setup(self, **kwargs) -> None:
-        self.robot = kwargs.get("robot")
 
     def initialise(self) -> None:
-        self.finish_time = _now(self) + self.duration
+        self.finish_time = self.now() + self.duration
         self.feedback_message = ""
 
     def update(self) -> Status:
-        if self.decorated.status is Status.RUNNING and _now(self) > self.finish_time:
+        if self.decorated.status is Status.RUNNING and self.now() > self.finish_time:
             self.feedback_message = (
                 f"timed out: '{self.decorated.name.rpartition('.')[2]}' still running after "
                 f"{self.duration:g} s of robot time; halted, the arm holding"
@@ -79,26 +86,22 @@ class RobotTimeout(py_trees.decorators.Timeout):
         return self.decorated.status
 
 
-class RobotDelay(py_trees.decorators.Decorator):
+class RobotDelay(_RobotClock, py_trees.decorators.Decorator):
     """BT.CPP's ``Delay``: wait ``delay_msec`` of robot time, then tick the child."""
 
     def __init__(self, name: str, child: py_trees.behaviour.Behaviour, delay_msec: int):
         super().__init__(name=name, child=child)
         self.delay = delay_msec / 1000.0
-        self.robot = None
         self._until = 0.0
 
-    def setup(self, **kwargs) -> None:
-        self.robot = kwargs.get("robot")
-
     def initialise(self) -> None:
-        self._until = _now(self) + self.delay
+        self._until = self.now() + self.delay
 
     def tick(self):
         if self.status is not Status.RUNNING:
             self.initialise()
-        if _now(self) < self._until - TIME_EPS:
-            self.feedback_message = f"waiting {self._until - _now(self):.3f} s of robot time"
+        if self.now() < self._until - TIME_EPS:
+            self.feedback_message = f"waiting {self._until - self.now():.3f} s of robot time"
             self.status = Status.RUNNING
             yield self
             return
@@ -108,24 +111,20 @@ class RobotDelay(py_trees.decorators.Decorator):
         return self.decorated.status
 
 
-class RobotSleep(py_trees.behaviour.Behaviour):
+class RobotSleep(_RobotClock, py_trees.behaviour.Behaviour):
     """BT.CPP's ``Sleep``: RUNNING for ``msec`` of robot time, then SUCCESS (the arm does what
     it was last told: a node that ended left it holding)."""
 
     def __init__(self, name: str, msec: int):
         super().__init__(name=name)
         self.duration = msec / 1000.0
-        self.robot = None
         self._until = 0.0
 
-    def setup(self, **kwargs) -> None:
-        self.robot = kwargs.get("robot")
-
     def initialise(self) -> None:
-        self._until = _now(self) + self.duration
+        self._until = self.now() + self.duration
 
     def update(self) -> Status:
-        left = self._until - _now(self)
+        left = self._until - self.now()
         if left > TIME_EPS:
             self.feedback_message = f"sleeping: {left:.3f} s of robot time left"
             return Status.RUNNING
