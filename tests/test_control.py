@@ -7,7 +7,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from skills.control.chain import chain_from_pinocchio, chain_terms, new_terms
+from skills.control.chain import chain_from_pinocchio, chain_pose, chain_terms, new_terms
 from skills.control.impedance import impedance_torque, limit_torque, rotation_error
 from skills.control.model import ArmModel, Payload
 from skills.control.trajectory import CartesianTrajectory, sample
@@ -50,6 +50,18 @@ def test_chain_terms_equal_pinocchio(arm, seed):
     np.testing.assert_allclose(out.nle, d.nle, atol=MODEL_ATOL)
 
 
+def test_chain_pose_is_the_kinematics_of_chain_terms(arm):
+    rng = np.random.default_rng(7)
+    chain = chain_from_pinocchio(arm.model, arm.frame)
+    q = rng.uniform(arm.model.lowerPositionLimit, arm.model.upperPositionLimit)
+    full, pose = new_terms(), new_terms()
+    chain_terms(chain, q, np.zeros(7), full)
+    chain_pose(chain, q, pose)
+    np.testing.assert_array_equal(pose.T, full.T)
+    np.testing.assert_array_equal(pose.J, full.J)
+    assert not pose.M.any()  # the dynamics are left alone
+
+
 def test_chain_refuses_a_frame_off_the_last_joint(arm):
     frame = arm.model.addFrame(pin.Frame("elbow", 4, 0, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
     with pytest.raises(ValueError, match="last joint"):
@@ -60,12 +72,37 @@ def test_trajectory_sampling_equals_ruckig():
     start = pose_matrix((0.4, 0.0, 0.3), (3.1, 0.0, 0.0))
     goal = pose_matrix((0.46, 0.03, 0.22), (2.9, 0.15, 0.4))
     trajectory = CartesianTrajectory(start, goal, (0.2, 1.0), (1.0, 3.0), (10.0, 30.0))
-    pos, vel = np.zeros(4), np.zeros(4)
+    pos, vel, acc = np.zeros(4), np.zeros(4), np.zeros(4)
     for t in np.linspace(-0.05, trajectory.duration + 0.1, 301):
-        sample(trajectory.profiles, t, pos, vel)
-        ref_pos, ref_vel, _ = trajectory._trajectory.at_time(min(max(t, 0.0), trajectory.duration))
-        np.testing.assert_allclose(pos, ref_pos, atol=TRAJ_ATOL)
-        np.testing.assert_allclose(vel, ref_vel, atol=TRAJ_ATOL)
+        sample(trajectory.profiles, t, pos, vel, acc)
+        ref = trajectory._trajectory.at_time(min(max(t, 0.0), trajectory.duration))
+        np.testing.assert_allclose(pos, ref[0], atol=TRAJ_ATOL)
+        np.testing.assert_allclose(vel, ref[1], atol=TRAJ_ATOL)
+        np.testing.assert_allclose(acc, ref[2], atol=TRAJ_ATOL)
+
+
+def test_joint_space_profiles_sample_as_ruckig():
+    from ruckig import InputParameter, Ruckig, Trajectory
+
+    from skills.control.joint_move import _profiles
+
+    q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 1.9, 0.785])
+    q1 = q0 + np.array([-0.2, 0.2, -0.3, 1.1, 1.5, 0.1, -2.4])
+    v, a, j = np.full(7, 1.8), np.full(7, 7.0), np.full(7, 150.0)
+    duration, profiles = _profiles(q0, q1, v, a, j)
+    inp = InputParameter(7)
+    inp.current_position, inp.target_position = list(q0), list(q1)
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = list(v), list(a), list(j)
+    reference = Trajectory(7)
+    Ruckig(7).calculate(inp, reference)
+    assert duration == reference.duration
+    pos, vel, acc = np.zeros(7), np.zeros(7), np.zeros(7)
+    for t in np.linspace(0.0, duration + 0.1, 201):
+        sample(profiles, t, pos, vel, acc)
+        ref = reference.at_time(min(t, duration))
+        np.testing.assert_allclose(pos, ref[0], atol=1e-9)
+        np.testing.assert_allclose(vel, ref[1], atol=1e-9)
+        np.testing.assert_allclose(acc, ref[2], atol=1e-9)
 
 
 @pytest.mark.parametrize("angle", [0.0, 1e-8, 0.3, 2.0, np.pi - 1e-6, np.pi])

@@ -13,7 +13,7 @@ from py_trees.common import Status
 
 from skills.apps import studies
 from skills.apps.metrics import RunMeter, mean_jerk, wilson
-from skills.control import fr3
+from skills.control import fr3, joint_move, servo
 from skills.control.joint_speed import JOINT_SPEED_SHARE, peak_joint_speed, slowed_limits
 from skills.control.model import ArmModel
 from skills.control.trajectory import CartesianTrajectory
@@ -146,6 +146,122 @@ def test_a_move_that_would_turn_a_joint_too_fast_is_slowed_to_its_limit(ssd_cell
         *slowed_limits(teach.T_global, teach.T_detailed, gentle, q, arm),
     )
     assert kept.duration == CartesianTrajectory(teach.T_global, teach.T_detailed, *gentle).duration
+
+
+def _ssd_turn(ssd_cell):
+    """The SSD's free-space leg that turns the hand 75 deg: the global view to 40 mm over the
+    detailed view; the joint angles at the global view, and the points the hand carries."""
+    teach = load_teach(ssd_cell)
+    arm = ArmModel()
+    q = joint_move.line_end(
+        arm, arm.pose(np.array(ssd_cell.home_q)), teach.T_global, np.array(ssd_cell.home_q)
+    )
+    approach = teach.T_detailed @ pose_matrix((0.0, 0.0, -0.04))
+    carried = joint_move.carried_points(ssd_cell.part)
+    return arm, q, teach.T_global, approach, carried
+
+
+def test_a_free_space_turn_takes_the_joints_own_path_where_it_is_quicker_and_within_limits(
+    ssd_cell,
+):
+    arm, q, start, goal, carried = _ssd_turn(ssd_cell)
+    fast = ssd_cell.controller.limits(free_space=True)
+    box = ssd_cell.safety.workspace
+    line = CartesianTrajectory(start, goal, *slowed_limits(start, goal, fast, q, arm))
+    plan = joint_move.plan_joint_move(
+        arm, q, start, goal, fast[0], (np.array(box.low), np.array(box.high)), carried, 0.02
+    )
+    assert plan is not None and plan.duration < 0.85 * line.duration  # 1.8 s against 2.3 s
+    np.testing.assert_allclose(arm.pose(plan.q_goal), goal, atol=1e-6)
+    floor = joint_move._line_floor(start, goal, carried)
+    allowed = joint_move.SPEED_SHARE * np.array(fr3.JOINT_SPEED_LIMITS)
+    for t in np.linspace(0.0, plan.duration, 200):
+        qt, dqt = joint_move._at(plan.profiles, t)
+        assert np.all(np.abs(dqt) <= allowed * (1 + 1e-9))
+        T = arm.pose(qt)
+        assert np.all(T[:3, 3] >= box.low) and np.all(T[:3, 3] <= box.high)
+        assert joint_move._carried(carried, T)[:, 2].min() >= floor - joint_move.CLEARANCE
+        twist = joint_move._jacobian(arm, qt) @ dqt
+        assert np.linalg.norm(twist[:3]) <= fast[0][0] and np.linalg.norm(twist[3:]) <= fast[0][1]
+
+
+def test_a_joint_path_that_would_leave_the_workspace_is_not_taken(ssd_cell):
+    arm, q, start, goal, carried = _ssd_turn(ssd_cell)
+    # a box around the line alone: the joints' path swings out of it
+    low = np.minimum(start[:3, 3], goal[:3, 3]) - 0.01
+    high = np.maximum(start[:3, 3], goal[:3, 3]) + 0.01
+    speeds = ssd_cell.controller.limits(free_space=True)[0]
+    assert (
+        joint_move.plan_joint_move(arm, q, start, goal, speeds, (low, high), carried, 0.02) is None
+    )
+    unreachable = goal @ pose_matrix((0.0, 0.0, 1.0))  # a metre on: out of the arm's reach
+    box = ssd_cell.safety.workspace
+    assert (
+        joint_move.plan_joint_move(
+            arm,
+            q,
+            start,
+            unreachable,
+            speeds,
+            (np.array([-2.0] * 3), np.array([2.0] * 3)),
+            carried,
+            0.02,
+        )
+        is None
+    )
+    assert box is not None
+
+
+def _settle_after(robot, goal, **kwargs):
+    """Move; return (robot time from the set-point's arrival to a still hand [s], the farthest
+    the tool point went from the goal after the arrival [m], the joints' peak speeds)."""
+    robot.move_to(goal, **kwargs)
+    arrived, farthest, peak = None, 0.0, np.zeros(7)
+    for _ in range(4000):
+        robot.advance(0.001)
+        peak = np.maximum(peak, np.abs(robot._loop.dq))
+        now = robot.state().time
+        if arrived is None and robot.motion().status.name != "RUNNING":
+            assert robot.motion().reason == "reached"
+            arrived = now
+        if arrived is not None:
+            farthest = max(
+                farthest, np.linalg.norm(robot.state().pose_ee_in_base[:3, 3] - goal[:3, 3])
+            )
+            if robot.still_for() >= STILL_TIME:
+                return now - arrived, farthest, peak
+    raise AssertionError("the hand did not come to rest")
+
+
+@pytest.mark.sim
+def test_a_free_space_move_is_given_its_acceleration_and_comes_to_rest_sooner(ssd_cell):
+    """The move to the global view at the free-space limits, fed forward, against the same
+    line given its speed (a careful move, the plain impedance)."""
+    teach = load_teach(ssd_cell)
+    settled = {}
+    for careful in (False, True):
+        with taught_robot(ssd_cell, teach.robot_seed) as robot:
+            speed = ssd_cell.controller.free_space.max_velocity[0] if careful else None
+            settled[careful] = _settle_after(robot, teach.T_global, free_space=True, speed=speed)
+    (fed, fed_far, _), (plain, plain_far, _) = settled[False], settled[True]
+    assert fed < 0.75 * plain  # measured: 0.39 s against 0.61 s
+    assert fed_far < 0.5 * plain_far  # 2.2 mm against 8.9 mm past the goal
+
+
+@pytest.mark.sim
+def test_the_arm_follows_a_joint_space_move_at_its_joints_speeds_and_rests_at_the_goal(ssd_cell):
+    teach = load_teach(ssd_cell)
+    with taught_robot(ssd_cell, teach.robot_seed) as robot:
+        _settle_after(robot, teach.T_global, free_space=True)
+        approach = teach.T_detailed @ pose_matrix((0.0, 0.0, -0.04))
+        robot.move_to(approach, free_space=True)
+        assert robot._loop.command[servo.Slot.JOINT_SPACE] == 1.0  # the quicker path
+        rest, _, peak = _settle_after(robot, approach, free_space=True)
+        error = np.linalg.norm(robot.state().pose_ee_in_base[:3, 3] - approach[:3, 3])
+    assert rest < 0.2 and error < 0.001  # measured: 0.08 s, 0.6 mm
+    # the joints within 1.1 times the reference's share of their limits (measured: 1.0-1.14
+    # times the reference's own peak, which is at most the share)
+    assert np.all(peak <= 1.15 * joint_move.SPEED_SHARE * np.array(fr3.JOINT_SPEED_LIMITS))
 
 
 @pytest.mark.sim

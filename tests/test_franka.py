@@ -65,6 +65,30 @@ def test_holds_moves_and_presses_on_travel(franky, ram_cell):
         assert timing["client_us_median"] < 1000  # a tick's work fits in its millisecond
 
 
+def test_a_free_space_turn_runs_in_joint_space_on_the_franka_too(franky, ssd_cell):
+    """The SSD's 75 deg turn from its global view down to its tilted socket takes the quicker
+    joints' path here too, its set-points and feed-forward from the arm's own model
+    (libfranka's Jacobian and mass matrix): it arrives, at rest, where it was sent."""
+    from skills.control import servo
+    from skills.robot.franka import FrankaRobot
+    from skills.teach_data import load_teach
+    from skills.transforms import pose_matrix
+
+    teach = load_teach(ssd_cell)
+    approach = teach.T_detailed @ pose_matrix((0.0, 0.0, -0.04))
+    with FrankaRobot(ssd_cell, franky.host) as robot:
+        robot.move_to(teach.T_global, free_space=True)
+        assert _wait(robot).reason == "reached"
+        robot.move_to(approach, free_space=True)
+        assert robot._loop.command[servo.Slot.JOINT_SPACE] == 1.0
+        assert _wait(robot).reason == "reached"
+        robot.advance(0.3)
+        T = robot.state().pose_ee_in_base
+        assert np.linalg.norm(T[:3, 3] - approach[:3, 3]) < MOVE_ATOL
+        assert robot.still_for() > 0.0
+        assert not robot.fault
+
+
 def test_a_press_out_of_the_workspace_stops_and_holds(franky, ram_cell):
     import dataclasses
 

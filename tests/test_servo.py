@@ -39,6 +39,10 @@ def _buffers():
 
 def test_a_hold_pulls_back_to_the_set_point_with_the_stiffness():
     """The law alone, on a made-up measurement: 1 mm off along x gives -K 1 mm at the tool."""
+    from skills.control.chain import chain_from_pinocchio
+    from skills.control.model import ArmModel
+
+    arm = ArmModel()
     state = servo.new_state(*_buffers())
     state.terms.J[:, :6] = np.eye(6)  # the tool's twist is the first six joints' speeds
     state.terms.T[:, :] = np.eye(4)
@@ -58,6 +62,7 @@ def test_a_hold_pulls_back_to_the_set_point_with_the_stiffness():
         1.0,
         np.array([[-3.0] * 7, [3.0] * 7]),
         0.1,
+        chain_from_pinocchio(arm.model, arm.frame),
     )
     tau = servo.command(law, state, 0.0)
     assert tau[0] == -3.0  # N: J^T (-K x~) along x

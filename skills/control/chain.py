@@ -197,6 +197,30 @@ def _rnea_velocity_terms(chain, dq, out):
 
 
 @njit(cache=True)
+def chain_pose(chain, q, out):
+    """Fill ``out.T`` and ``out.J`` (and the joint frames) with the tool point's pose and
+    Jacobian at joint angles ``q``: the kinematics alone.
+
+    Args:
+        chain: the model (:class:`Chain`).
+        q: joint angles [rad].
+        out: buffers from :func:`new_terms`.
+    """
+    n = N_JOINTS
+    _frames(chain, q, out)
+    R_w, p_w = out.R_w, out.p_w
+    R_t = out.T[:3, :3]
+    _mm(R_w[n - 1], chain.R_tool, R_t, False)
+    p_t = _add(p_w[n - 1], _mv(R_w[n - 1], chain.p_tool))
+    out.T[0, 3], out.T[1, 3], out.T[2, 3] = p_t
+    J = out.J
+    for i in range(n):
+        z = _axis(R_w[i])
+        J[0, i], J[1, i], J[2, i] = _cross(z, _sub(p_t, p_w[i]))
+        J[3, i], J[4, i], J[5, i] = z
+
+
+@njit(cache=True)
 def chain_terms(chain, q, dq, out):
     """Fill ``out`` (:class:`Terms`) with the model's terms at joint angles and speeds.
 
@@ -207,19 +231,11 @@ def chain_terms(chain, q, dq, out):
         out: buffers from :func:`new_terms`.
     """
     n = N_JOINTS
-    _frames(chain, q, out)
+    chain_pose(chain, q, out)
     R_w, p_w, c_w, I_w = out.R_w, out.p_w, out.c_w, out.I_w
-    R_t = out.T[:3, :3]
-    _mm(R_w[n - 1], chain.R_tool, R_t, False)
-    p_t = _add(p_w[n - 1], _mv(R_w[n - 1], chain.p_tool))
-    out.T[0, 3], out.T[1, 3], out.T[2, 3] = p_t
-    M, g, J = out.M, out.g, out.J
+    M, g = out.M, out.g
     M[:, :] = 0.0
     g[:] = 0.0
-    for i in range(n):
-        z = _axis(R_w[i])
-        J[0, i], J[1, i], J[2, i] = _cross(z, _sub(p_t, p_w[i]))
-        J[3, i], J[4, i], J[5, i] = z
     jv = np.empty((n, 3))
     for k in range(n):
         m = chain.mass[k]

@@ -25,11 +25,19 @@ import numpy as np
 from numba import njit
 
 from skills.control import compiled, fr3
-from skills.control.chain import Chain, Terms, chain_terms
+from skills.control.chain import (
+    Chain,
+    Terms,
+    chain_from_pinocchio,
+    chain_pose,
+    chain_terms,
+    new_terms,
+)
 from skills.control.impedance import impedance_torque, limit_torque, rotation_error
 from skills.control.limits import breached
+from skills.control.model import ArmModel
 from skills.control.trajectory import sample
-from skills.control.wrench import ObserverState
+from skills.control.wrench import ObserverState, _solve_spd
 
 HOLD, MOVE, PRESS = 0, 1, 2  # modes
 NO_EVENT, REACHED, FORCE, TRAVEL, TIMEOUT, LIMIT = 0, 1, 2, 3, 4, 5  # events
@@ -75,6 +83,12 @@ class Slot(enum.IntEnum):
     # [m/s] a move's speed cap in contact, kept through the hold that follows it (0: none)
     CONTACT_SPEED = 15
     STILL_SINCE = 16  # [s] since when the hand has been still (STILL_SPEED; -1: moving)
+    # move: 1 to add the set-point's acceleration times the arm's Cartesian inertia (a move in
+    # free space, :func:`_feed_forward`), 0 for none
+    FEED_FORWARD = 17
+    # move: 1 if its profiles are the seven joints' (a joint-space move: the set-point is the
+    # tool point of the reference joint angles), 0 if they are the straight line's
+    JOINT_SPACE = 18
 
 
 class Int(enum.IntEnum):
@@ -108,6 +122,7 @@ class Params(NamedTuple):
     max_speed: float  # [m/s] measured tool-point speed that stops a motion
     joint_range: np.ndarray  # (2, 7) [rad] lowest and highest angle of each joint (the FR3's)
     joint_margin: float  # [rad] a joint this near either end stops a motion
+    kinematics: Chain  # the arm's published kinematics (a joint-space move's set-points)
 
 
 def law_params(controller, safety, dt: float) -> Params:
@@ -119,6 +134,7 @@ def law_params(controller, safety, dt: float) -> Params:
         dt: the control period [s].
     """
     box = safety.workspace
+    arm = ArmModel()
     return Params(
         float(dt),
         np.array(fr3.TORQUE_LIMITS, float),
@@ -129,6 +145,7 @@ def law_params(controller, safety, dt: float) -> Params:
         float(safety.max_speed),
         fr3.JOINT_RANGES.copy(),
         float(safety.joint_margin),
+        chain_from_pinocchio(arm.model, arm.frame),
     )
 
 
@@ -143,13 +160,17 @@ class State(NamedTuple):
     wrench: np.ndarray  # (6,) estimated external wrench, EE frame
     T_sp: np.ndarray  # (4, 4) set-point
     v_sp: np.ndarray  # (6,) set-point twist
+    a_sp: np.ndarray  # (6,) set-point acceleration (a move's; zero otherwise)
     ff: np.ndarray  # (6,) feed-forward wrench, base frame
     K: np.ndarray  # (6,) stiffness
     D: np.ndarray  # (6,) damping
     ints: np.ndarray  # (len(Int),) int64 (:class:`Int`)
     command: np.ndarray  # (len(Slot),) the running command (:class:`Slot`)
     vectors: np.ndarray  # (len(Vector), 3) (:class:`Vector`)
-    profiles: np.ndarray  # (4, 8, 5) trajectory jerk profiles
+    profiles: np.ndarray  # (7, 8, 5) jerk profiles: the line's 4 first, or the 7 joints'
+    ref: Terms  # a joint-space move: the pose and Jacobian of its reference joint angles
+    q_ref: np.ndarray  # (7,) a joint-space move: the reference joint angles [rad]
+    dq_ref: np.ndarray  # (7,) and their speeds [rad/s]
     T_start: np.ndarray  # (4, 4) trajectory start
     event: np.ndarray  # (8,) time, travel, wrench (6) at the event
     # (4,) the true contact force, for scoring (simulation): its peak [N], the time over
@@ -176,10 +197,14 @@ def new_state(terms: Terms, observer: ObserverState) -> State:
         np.zeros(6),
         np.zeros(6),
         np.zeros(6),
+        np.zeros(6),
         np.zeros(len(Int), np.int64),
         np.zeros(len(Slot)),
         np.zeros((len(Vector), 3)),
-        np.zeros((4, 8, 5)),
+        np.zeros((7, 8, 5)),
+        new_terms(),
+        np.zeros(7),
+        np.zeros(7),
         np.eye(4),
         np.zeros(8),
         np.zeros(4),
@@ -243,24 +268,55 @@ def _event(state, code, t, travel):
     state.event[1] = travel
     state.event[2:] = state.wrench
     state.v_sp[:] = 0.0
+    state.a_sp[:] = 0.0
     state.ff[:] = 0.0
 
 
 @njit(cache=True)
-def _move_setpoint(state, t):
+def _move_setpoint(params, state, t):
+    elapsed = t - state.command[Slot.T0]
+    if state.command[Slot.JOINT_SPACE] > 0.0:
+        _joint_setpoint(params, state, elapsed)
+    else:
+        _line_setpoint(state, elapsed)
+    if elapsed >= state.command[Slot.DURATION]:
+        _event(state, REACHED, t, 0.0)
+
+
+@njit(cache=True)
+def _joint_setpoint(params, state, elapsed):
+    """A joint-space move: the set-point is the tool point at the reference joint angles; its
+    acceleration is the change of its twist over the tick (the joints' own and the arm's
+    turning: J ddq + dJ dq)."""
+    acc = np.zeros(7)
+    sample(state.profiles, elapsed, state.q_ref, state.dq_ref, acc)
+    ref = state.ref
+    chain_pose(params.kinematics, state.q_ref, ref)
+    state.T_sp[:, :] = ref.T
+    for r in range(6):
+        v = 0.0
+        for k in range(7):
+            v += ref.J[r, k] * state.dq_ref[k]
+        state.a_sp[r] = (v - state.v_sp[r]) / params.dt
+        state.v_sp[r] = v
+
+
+@njit(cache=True)
+def _line_setpoint(state, elapsed):
     pos = np.zeros(4)
     vel = np.zeros(4)
-    elapsed = t - state.command[Slot.T0]
-    sample(state.profiles, elapsed, pos, vel)
+    acc = np.zeros(4)
+    sample(state.profiles, elapsed, pos, vel, acc)
     axis = state.vectors[Vector.AXIS]
     state.T_sp[:3, 3] = pos[:3]
     _rodrigues(axis, pos[3], state.T_start, state.T_sp)
     R0 = state.T_start
     for r in range(3):
+        w = R0[r, 0] * axis[0] + R0[r, 1] * axis[1] + R0[r, 2] * axis[2]  # base frame
         state.v_sp[r] = vel[r]
-        state.v_sp[3 + r] = (R0[r, 0] * axis[0] + R0[r, 1] * axis[1] + R0[r, 2] * axis[2]) * vel[3]
-    if elapsed >= state.command[Slot.DURATION]:
-        _event(state, REACHED, t, 0.0)
+        state.v_sp[3 + r] = w * vel[3]
+        state.a_sp[r] = acc[r]
+        state.a_sp[3 + r] = w * acc[3]  # the axis is fixed: no other angular acceleration
 
 
 @njit(cache=True)
@@ -376,7 +432,7 @@ def command(params, state, t):
     T = state.terms.T
     mode = state.ints[Int.MODE]
     if mode == MOVE:
-        _move_setpoint(state, t)
+        _move_setpoint(params, state, t)
     elif mode == PRESS:
         _press_setpoint(params, state, t)
     if mode != HOLD:
@@ -394,9 +450,59 @@ def command(params, state, t):
     tau = impedance_torque(
         state.terms.J, error, velocity_error, state.K, state.D, state.terms.g, state.ff
     )
+    if state.ints[Int.MODE] == MOVE and state.command[Slot.FEED_FORWARD] > 0.0:
+        tau += _feed_forward(state)
     tau = limit_torque(tau, state.tau, params.torque_rate, params.dt, params.tau_limits)
     state.tau[:] = tau
     _track_stillness(state, t)
+    return tau
+
+
+# A joint-space move holds the arm's redundancy to its reference joint angles through the
+# null space of the task (Franka's own Cartesian impedance example holds it alike, at 10-20).
+NULL_STIFFNESS = 20.0  # [Nm/rad]
+NULL_DAMPING = 2.0 * np.sqrt(NULL_STIFFNESS)  # [Nm s/rad]
+
+
+@njit(cache=True)
+def _feed_forward(state):
+    """Return a free-space move's feed-forward torque [Nm]: J^T Lambda a_sp, the torque that
+    gives the tool point the set-point's acceleration with the arm's Cartesian inertia
+    Lambda = (J M^-1 J^T)^-1 (Khatib's operational-space feed-forward, from the controller's
+    model); in a joint-space move also the null-space torque N^T (K_n (q_ref - q) +
+    D_n (dq_ref - dq)), N^T = I - J^T Lambda J M^-1, which keeps the redundant joints on
+    their reference without moving the tool point.
+
+    Without the feed-forward an impedance lags an accelerating set-point by (Lambda / K) a,
+    and once the set-point stops the arm catches up and swings about it on its spring: 9 mm
+    and 0.6 s after a move at 0.7 m/s and 4 m/s^2 (3000 N/m, the damping of a unit mass).
+    """
+    J, M, a = state.terms.J, state.terms.M, state.a_sp
+    n = J.shape[1]
+    X = np.empty((6, n))  # rows of (M^-1 J^T)^T
+    for r in range(6):
+        X[r] = _solve_spd(M, J[r].copy())
+    A = np.zeros((6, 6))  # J M^-1 J^T
+    for r in range(6):
+        for c in range(6):
+            for k in range(n):
+                A[r, c] += J[r, k] * X[c, k]
+    f = _solve_spd(A, a.copy())  # Lambda a
+    tau = np.zeros(n)
+    if state.command[Slot.JOINT_SPACE] > 0.0:
+        for k in range(n):
+            tau[k] = NULL_STIFFNESS * (state.q_ref[k] - state.q[k])
+            tau[k] += NULL_DAMPING * (state.dq_ref[k] - state.dq[k])
+        b = np.zeros(6)  # J M^-1 tau
+        for r in range(6):
+            for k in range(n):
+                b[r] += X[r, k] * tau[k]
+        f -= _solve_spd(
+            A, b
+        )  # its task-space part taken off: N^T tau = tau - J^T Lambda J M^-1 tau
+    for k in range(n):
+        for r in range(6):
+            tau[k] += J[r, k] * f[r]
     return tau
 
 

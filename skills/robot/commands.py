@@ -19,6 +19,7 @@ import numpy as np
 
 from skills.control import fr3, limits
 from skills.control.impedance import damping_from_stiffness
+from skills.control.joint_move import carried_points, plan_joint_move
 from skills.control.joint_speed import slowed_limits
 from skills.control.model import ArmModel
 from skills.control.servo import (
@@ -111,6 +112,8 @@ class ImpedanceCommands:
         s.v_sp[:] = 0.0
         s.ff[:] = 0.0
         s.command[Slot.CONTACT_SPEED] = 0.0  # a move's speed cap ends with the next command
+        s.command[Slot.FEED_FORWARD] = 0.0
+        s.a_sp[:] = 0.0
 
     def _set_limit_baseline(self) -> None:
         """Record where the command starts from, for the law's limits (the ``START_`` slots,
@@ -140,14 +143,21 @@ class ImpedanceCommands:
         contact_speed: float = 0.0,
         free_space: bool = False,
     ) -> None:
-        """Move the set-point to a pose along a jerk-limited straight line.
+        """Move the set-point to a pose along a jerk-limited straight line, or through free
+        space in joint space.
 
         Args:
             pose_ee_in_base: goal pose, 4x4.
             speed: translational speed limit [m/s], at most the cell's; rotation speed,
                 acceleration and jerk limits are scaled alike, so a slow move is also gentle.
-            free_space: plan with the cell's free-space limits (``controller.free_space``):
-                a move where nothing is near and the camera is not capturing.
+            free_space: a move where nothing is near and the camera is not capturing, at the
+                cell's ``controller.free_space`` limits. Given no ``speed`` (and the cell
+                those limits), it takes the quicker of the line and the joints' own path
+                (each joint on its own profile, :mod:`skills.control.joint_move`; only a
+                path that stays in the workspace and no lower than the line), and the arm is
+                given the set-point's acceleration. A careful move, given its own ``speed``
+                (the approach's last stretch, straight down to the slot), is the line under
+                the plain impedance.
             start: where the line starts (default: the current set-point).
             contact_speed: the tool point moves no faster than this [m/s] (0: no cap) until
                 the next command; past it a stiff damper brakes it. A move in contact uses it:
@@ -181,6 +191,9 @@ class ImpedanceCommands:
                 start = s.T_sp.copy()
         acc, jerk = np.array(acc) * scale, np.array(jerk) * scale
         velocity = (lin * scale, ang * scale)
+        # a move at the cell's free-space limits (not a careful one, given its own speed)
+        fast = free_space and speed is None and self.cell.controller.free_space is not None
+        line_speeds = velocity
         if free_space:  # at the free-space limits a joint may be the one that limits the move
             with self._guard():
                 q = self._loop.q.copy()
@@ -191,15 +204,51 @@ class ImpedanceCommands:
                 with self._guard():
                     start = s.T_sp.copy()
         trajectory = CartesianTrajectory(start, pose_ee_in_base, velocity, acc, jerk)
+        if fast:  # through free space: the line or the joints' own path, whichever is quicker
+            plan = plan_joint_move(
+                self._kinematics(),
+                q,
+                start,
+                pose_ee_in_base,
+                line_speeds,
+                (np.array(box.low), np.array(box.high)),
+                carried_points(getattr(self.cell, "part", None)),
+                self.cell.safety.joint_margin,
+            )
+            if plan is not None and plan.duration < trajectory.duration:
+                self._start_joint_move(plan)
+                return
         with self._guard():
             self._start("move")
             s.T_sp[:] = start
-            s.profiles[:] = trajectory.profiles
+            s.profiles[:4] = trajectory.profiles
             s.T_start[:] = trajectory.T_start
             s.vectors[Vector.AXIS] = trajectory.axis
             s.command[Slot.T0] = self._now()
             s.command[Slot.DURATION] = trajectory.duration
             s.command[Slot.CONTACT_SPEED] = contact_speed
+            # at the free-space limits the arm is given the set-point's acceleration (its
+            # inertia times it), not left to lag and swing about the goal; a careful move
+            # keeps the plain impedance it was tuned and trained with
+            s.command[Slot.FEED_FORWARD] = 1.0 if fast else 0.0
+            s.command[Slot.JOINT_SPACE] = 0.0
+            self._set_limit_baseline()
+            s.ints[Int.MODE] = MOVE
+
+    def _start_joint_move(self, plan) -> None:
+        """Write a planned joint-space move into the loop's state (it starts at the set-point,
+        which holds still while the move is planned)."""
+        s = self._loop
+        with self._guard():
+            self._start("move")
+            s.profiles[:] = plan.profiles
+            s.q_ref[:] = plan.q_start
+            s.dq_ref[:] = 0.0
+            s.command[Slot.T0] = self._now()
+            s.command[Slot.DURATION] = plan.duration
+            s.command[Slot.CONTACT_SPEED] = 0.0
+            s.command[Slot.FEED_FORWARD] = 1.0
+            s.command[Slot.JOINT_SPACE] = 1.0
             self._set_limit_baseline()
             s.ints[Int.MODE] = MOVE
 

@@ -245,8 +245,10 @@ def _measure(rs, shared: Shared) -> None:
 
 
 def _model_terms(rs, model, shared: Shared) -> None:
-    """The robot model's Jacobian at this state, for the next tick."""
+    """The robot model's Jacobian and mass matrix at this state, for the next tick (the
+    mass matrix for a free-space move's inertia feed-forward)."""
     shared.state.terms.J.T.flat = model.zero_jacobian(rs)
+    shared.state.terms.M.T.flat = model.mass(rs)
 
 
 BUSY_LIMIT = 20  # ticks in a row without the lock (the tree's process holding it) is a fault
