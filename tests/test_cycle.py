@@ -235,17 +235,30 @@ def _settle_after(robot, goal, **kwargs):
 
 @pytest.mark.sim
 def test_a_free_space_move_is_given_its_acceleration_and_comes_to_rest_sooner(ssd_cell):
-    """The move to the global view at the free-space limits, fed forward, against the same
-    line given its speed (a careful move, the plain impedance)."""
+    """The move to the global view, fed forward, against the same line under the plain
+    impedance (a cell whose limits near the board are the free-space ones, and no
+    ``free_space``: nothing fed forward)."""
+    import dataclasses
+
     teach = load_teach(ssd_cell)
+    fs = ssd_cell.controller.free_space
+    plain = dataclasses.replace(
+        ssd_cell,
+        controller=dataclasses.replace(
+            ssd_cell.controller,
+            max_velocity=fs.max_velocity,
+            max_acceleration=fs.max_acceleration,
+            max_jerk=fs.max_jerk,
+            free_space=None,
+        ),
+    )
     settled = {}
-    for careful in (False, True):
-        with taught_robot(ssd_cell, teach.robot_seed) as robot:
-            speed = ssd_cell.controller.free_space.max_velocity[0] if careful else None
-            settled[careful] = _settle_after(robot, teach.T_global, free_space=True, speed=speed)
-    (fed, fed_far, _), (plain, plain_far, _) = settled[False], settled[True]
-    assert fed < 0.75 * plain  # measured: 0.39 s against 0.61 s
-    assert fed_far < 0.5 * plain_far  # 2.2 mm against 8.9 mm past the goal
+    for cell in (ssd_cell, plain):
+        with taught_robot(cell, teach.robot_seed) as robot:
+            settled[cell is plain] = _settle_after(robot, teach.T_global, free_space=True)
+    (fed, fed_far, _), (free, free_far, _) = settled[False], settled[True]
+    assert fed < 0.75 * free  # measured: 0.39 s against 0.61 s
+    assert fed_far < 0.5 * free_far  # 2.2 mm against 8.9 mm past the goal
 
 
 @pytest.mark.sim
@@ -262,6 +275,29 @@ def test_the_arm_follows_a_joint_space_move_at_its_joints_speeds_and_rests_at_th
     # the joints within 1.1 times the reference's share of their limits (measured: 1.0-1.14
     # times the reference's own peak, which is at most the share)
     assert np.all(peak <= 1.15 * joint_move.SPEED_SHARE * np.array(fr3.JOINT_SPEED_LIMITS))
+
+
+@pytest.mark.sim
+def test_a_joint_space_move_ends_where_the_arm_itself_would_on_the_line(ssd_cell):
+    """The goal's joint angles follow the line with the rates of least kinetic energy, as the
+    impedance-driven arm does: its own arrival on the SSD's turn, within 0.01 rad a joint."""
+    teach = load_teach(ssd_cell)
+    approach = teach.T_detailed @ pose_matrix((0.0, 0.0, -0.04))
+    with taught_robot(ssd_cell, teach.robot_seed) as robot:
+        _settle_after(robot, teach.T_global, free_space=True)
+        q0, T0 = robot._loop.q.copy(), robot._loop.T_sp.copy()
+        predicted = joint_move.line_end(robot._kinematics(), T0, approach, q0)
+        robot.move_to(approach, 0.3, free_space=True)  # given a speed: the line
+        assert robot._loop.command[servo.Slot.JOINT_SPACE] == 0.0
+        _settle_after_running(robot)
+        arrived = robot._loop.q.copy()
+    assert np.abs(predicted - arrived).max() < 0.015  # measured: 0.007 rad
+
+
+def _settle_after_running(robot):
+    while robot.motion().status.name == "RUNNING":
+        robot.advance(0.01)
+    robot.advance(0.5)
 
 
 @pytest.mark.sim

@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from skills.errors import SkillsError
+from skills.nodes.poses import DEPTH_ERROR
 from skills.sim.faults import with_faults
 from skills.sim.scene import build_model, slot_geoms, wrong_notch_offsets
 
@@ -186,7 +187,10 @@ def test_a_part_that_cannot_go_in_ends_held_with_the_reason(ram_cell, tmp_path, 
     said = re.search(
         r"the part stops ([0-9.]+) mm in, short of the seat \(5\.0 mm\)", result.message
     )
-    assert said and float(said[1]) == pytest.approx(stops_at * 1000, abs=0.2)  # the robot's view
+    # the robot's view: the true stop within its depth error and the message's 0.1 mm
+    assert said and float(said[1]) == pytest.approx(
+        result.inserted_depth_mm, abs=DEPTH_ERROR * 1000 + 0.05
+    )
     assert "Check that it is the right part for this slot (its key)" in result.message
     assert result.max_contact_force_n < ram_cell.safety.max_force  # pushed at 25 N, no harder
     assert last["result"] == "FAILURE" and said[0] in last["message"]

@@ -90,6 +90,30 @@ def test_move_to_pose_reaches_the_taught_global_view(ram_cell, ram_model, ram_te
     assert np.linalg.norm(error) < POSE_ATOL
 
 
+@pytest.mark.sim
+def test_the_views_of_the_board_from_afar_let_the_hand_count_as_still_sooner(
+    ram_cell, ram_model, ram_teach
+):
+    """A frame of the board 0.4 m away blurs by 0.4 px at about 10 mm/s, the detailed view's
+    at 2 mm/s: the move to the global view and the rough locate's steps say so to the arm."""
+    from skills.control.servo import STILL_SPEED, Slot
+    from skills.nodes.base import still_speed_for
+
+    fx = ram_cell.camera.fx
+    far = still_speed_for(ram_teach.global_frame, fx, ram_teach.tool_mask)
+    near = still_speed_for(ram_teach.detailed_frame, fx, ram_teach.tool_mask)
+    assert 0.008 < far < 0.012 and STILL_SPEED <= near < 0.003  # measured: 9.8, 2.2 mm/s
+    blank = dataclasses.replace(ram_teach.global_frame, depth=np.zeros((4, 4), np.float32))
+    assert still_speed_for(blank, fx) == STILL_SPEED  # no depth: the near views' limit
+    with robot_for(ram_cell, ram_teach, 1, model=ram_model) as robot:
+        node = make(MoveToPose, pose="global_view")
+        node.setup(robot=robot, cell=ram_cell, teach=ram_teach)
+        node.initialise()
+        assert robot._loop.command[Slot.STILL_LIMIT] == pytest.approx(far)
+        robot.move_to(robot.state().pose_ee_in_base)  # the next command: the near limit again
+        assert robot._loop.command[Slot.STILL_LIMIT] == 0.0
+
+
 def test_move_to_pose_refuses_an_unknown_pose():
     with pytest.raises(ValueError, match="nowhere"):
         make(MoveToPose, pose="nowhere")

@@ -67,3 +67,21 @@ def test_a_hold_pulls_back_to_the_set_point_with_the_stiffness():
     tau = servo.command(law, state, 0.0)
     assert tau[0] == -3.0  # N: J^T (-K x~) along x
     assert not tau[1:].any()
+
+
+def test_a_far_frame_lets_the_hand_count_as_still_at_a_higher_speed_until_the_next_command():
+    """The law's stillness: under STILL_SPEED by default, under a far frame's limit once set."""
+    from skills.control.servo import STILL_SPEED, Slot, _track_stillness
+
+    state = servo.new_state(*_buffers())
+    state.command[Slot.STILL_SINCE] = -1.0
+    state.twist[:] = 0.0
+    state.twist[0] = 2.5 * STILL_SPEED  # creeping at 5 mm/s
+    _track_stillness(state, 1.0)
+    assert state.command[Slot.STILL_SINCE] == -1.0  # moving, by the near views' limit
+    state.command[Slot.STILL_LIMIT] = 4 * STILL_SPEED
+    _track_stillness(state, 1.001)
+    assert state.command[Slot.STILL_SINCE] == 1.001  # still, for a frame of something far
+    state.twist[3] = 0.03  # turning: blurs at any distance
+    _track_stillness(state, 1.002)
+    assert state.command[Slot.STILL_SINCE] == -1.0

@@ -4,7 +4,8 @@ arriving together, the tool point following the path the joints make.
 A straight line that turns the hand far asks one joint for much more than the others (the
 SSD's 75 deg turn from the global view to its tilted socket: the elbow, joint 4, then sets
 the pace of the whole line at 2.3 s). In joint space each joint runs at its own limits: the
-same move takes 0.8-1.0 s. The path is no longer a line, so a joint-space move is planned
+same move takes 1.8 s (the hand's turn then held to the cell's free-space rotation speed).
+The path is no longer a line, so a joint-space move is planned
 only where nothing is near (``free_space``) and taken only when its path stays inside the
 cell's workspace and what the hand carries never comes lower than on the line; otherwise the
 move is the line.
@@ -27,8 +28,8 @@ from skills.transforms import rotvec, rotvec_matrix
 # Each joint's profile stays within this share of the FR3's joint limits (speed 2.62-5.26
 # rad/s, acceleration 10 rad/s^2; docs/specs.md S25a). The impedance follows a joint-space
 # reference closely (the feed-forward gives it the set-point's acceleration, the null-space
-# torque holds the redundant joints to it): the joints run within 1.1 times the reference's
-# rates where the line's minimum-norm rates were exceeded 1.42 times.
+# torque holds the redundant joints to it): the joints run within 1.15 times the reference's
+# rates (a line's minimum-norm rates, skills.control.joint_speed, are exceeded 1.42 times).
 SPEED_SHARE = 0.7
 ACCELERATION = 10.0  # [rad/s^2] the FR3's joint acceleration limit (S25a)
 # [rad/s^3] far under the FR3's 5000: the tool point's jerk stays near the free-space limit
@@ -72,10 +73,24 @@ def _settle_on(arm: ArmModel, T_goal: np.ndarray, q: np.ndarray, iterations: int
     return q
 
 
+def _consistent_inverse(arm: ArmModel, q: np.ndarray) -> np.ndarray:
+    """The dynamically consistent inverse of the Jacobian, M^-1 J^T (J M^-1 J^T)^-1: the joint
+    rates of least kinetic energy for a twist, as a torque-controlled arm's redundancy follows
+    its own inertia under a Cartesian impedance."""
+    J = _jacobian(arm, q)
+    M = pin.crba(arm.model, arm.data, q)
+    M = np.triu(M) + np.triu(M, 1).T
+    X = np.linalg.solve(M, J.T)
+    return X @ np.linalg.inv(J @ X)
+
+
 def line_end(arm: ArmModel, T_start: np.ndarray, T_goal: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Return the joint angles the arm would reach at ``T_goal`` by the straight line from
-    ``T_start`` (joint angles ``q`` there), with minimum-norm rates: the arm's own choice of
-    its redundancy, continuous with where it is (never a jump to another branch)."""
+    ``T_start`` (joint angles ``q`` there): followed with the rates of least kinetic energy,
+    the arm's own choice of its redundancy under the impedance, continuous with where it is
+    (never a jump to another branch). The minimum-norm rates drift elsewhere: on the SSD's turn
+    down to its socket they ended with joint 1 a radian round, the Jacobian twice as badly
+    conditioned, and the wrench estimate at the press a third off."""
     shift = np.linalg.norm(T_goal[:3, 3] - T_start[:3, 3])
     w = rotvec(T_start[:3, :3].T @ T_goal[:3, :3])
     n = max(2, int(np.ceil(max(shift, np.linalg.norm(w) * 0.2) / FOLLOW_STEP)))
@@ -85,7 +100,7 @@ def line_end(arm: ArmModel, T_start: np.ndarray, T_goal: np.ndarray, q: np.ndarr
         T = np.eye(4)
         T[:3, 3] = T_start[:3, 3] + s * (T_goal[:3, 3] - T_start[:3, 3])
         T[:3, :3] = T_start[:3, :3] @ rotvec_matrix(w * s)
-        q = q + np.linalg.pinv(_jacobian(arm, q)) @ _error(T, arm.pose(q))
+        q = q + _consistent_inverse(arm, q) @ _error(T, arm.pose(q))
     return _settle_on(arm, T_goal, q)
 
 

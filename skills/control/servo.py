@@ -37,7 +37,7 @@ from skills.control.impedance import impedance_torque, limit_torque, rotation_er
 from skills.control.limits import breached
 from skills.control.model import ArmModel
 from skills.control.trajectory import sample
-from skills.control.wrench import ObserverState, _solve_spd
+from skills.control.wrench import ObserverState, solve_spd
 
 HOLD, MOVE, PRESS = 0, 1, 2  # modes
 NO_EVENT, REACHED, FORCE, TRAVEL, TIMEOUT, LIMIT = 0, 1, 2, 3, 4, 5  # events
@@ -89,6 +89,9 @@ class Slot(enum.IntEnum):
     # move: 1 if its profiles are the seven joints' (a joint-space move: the set-point is the
     # tool point of the reference joint angles), 0 if they are the straight line's
     JOINT_SPACE = 18
+    # [m/s] the tool-point speed under which the hand counts as still (0: STILL_SPEED), set
+    # for a frame of something far (ImpedanceCommands.set_still_speed); reset by a command
+    STILL_LIMIT = 19
 
 
 class Int(enum.IntEnum):
@@ -481,13 +484,13 @@ def _feed_forward(state):
     n = J.shape[1]
     X = np.empty((6, n))  # rows of (M^-1 J^T)^T
     for r in range(6):
-        X[r] = _solve_spd(M, J[r].copy())
+        X[r] = solve_spd(M, J[r].copy())
     A = np.zeros((6, 6))  # J M^-1 J^T
     for r in range(6):
         for c in range(6):
             for k in range(n):
                 A[r, c] += J[r, k] * X[c, k]
-    f = _solve_spd(A, a.copy())  # Lambda a
+    f = solve_spd(A, a.copy())  # Lambda a
     tau = np.zeros(n)
     if state.command[Slot.JOINT_SPACE] > 0.0:
         for k in range(n):
@@ -497,9 +500,8 @@ def _feed_forward(state):
         for r in range(6):
             for k in range(n):
                 b[r] += X[r, k] * tau[k]
-        f -= _solve_spd(
-            A, b
-        )  # its task-space part taken off: N^T tau = tau - J^T Lambda J M^-1 tau
+        # its task-space part taken off: N^T tau = tau - J^T Lambda J M^-1 tau
+        f -= solve_spd(A, b)
     for k in range(n):
         for r in range(6):
             tau[k] += J[r, k] * f[r]
@@ -509,9 +511,11 @@ def _feed_forward(state):
 @njit(cache=True)
 def _track_stillness(state, t):
     """Keep in ``command[Slot.STILL_SINCE]`` since when the measured twist has been under
-    STILL_SPEED and STILL_RATE (-1 while it is not)."""
+    STILL_SPEED (or ``command[Slot.STILL_LIMIT]``) and STILL_RATE (-1 while it is not)."""
     v = state.twist
-    still = v[0] ** 2 + v[1] ** 2 + v[2] ** 2 <= STILL_SPEED**2 and (
+    limit = state.command[Slot.STILL_LIMIT]
+    limit = STILL_SPEED if limit <= 0.0 else limit
+    still = v[0] ** 2 + v[1] ** 2 + v[2] ** 2 <= limit**2 and (
         v[3] ** 2 + v[4] ** 2 + v[5] ** 2 <= STILL_RATE**2
     )
     if not still:

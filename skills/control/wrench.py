@@ -70,7 +70,7 @@ def observer_update(state, gain, filter_gain, dt, momentum, tau_joint, ct_minus_
 
 
 @njit(cache=True)
-def _solve_spd(A, b):
+def solve_spd(A, b):
     """Solve A x = b for a symmetric positive definite A (Cholesky)."""
     n = b.shape[0]
     L = np.zeros((n, n))
@@ -115,7 +115,7 @@ def wrench_from_torques(J, tau_ext, R_ee):
             A[r, c] = s
         for k in range(J.shape[1]):
             b[r] += J[r, k] * tau_ext[k]
-    F = _solve_spd(A, b)
+    F = solve_spd(A, b)
     out = np.zeros(6)
     for r in range(3):
         for k in range(3):

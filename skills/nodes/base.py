@@ -12,9 +12,10 @@ import py_trees
 from py_trees.common import Status
 from py_trees.ports import BehaviourWithPorts, NoDataAvailable, PortInformation
 
+from skills.control.servo import STILL_SPEED
 from skills.errors import PortError, RobotError, SkillsError
 from skills.robot.interface import MotionStatus
-from skills.vision.frames import frame_problem
+from skills.vision.frames import RGBDFrame, frame_problem
 
 Number = float | int  # ports a YAML or XML author may fill with 25 or 25.0
 CAMERA_RETRIES = 3  # unusable frames in a row a vision node waits through before it fails
@@ -22,6 +23,13 @@ CAMERA_RETRIES = 3  # unusable frames in a row a vision node waits through befor
 # and its latency: two frame periods of a 30 fps camera (the D435's colour stream, docs/specs.md).
 # A vision node captures, and the fine insert tares, only then (Robot.still_for).
 STILL_TIME = 2 / 30  # [s]
+# A frame blurs by the image's motion over its exposure: the hand's speed times the focal
+# length over the distance. The still speed (skills.control.servo.STILL_SPEED, 2 mm/s) moves
+# the detailed view's image (0.1 m away) by 0.4 px in the longest exposure at 30 fps; a view of
+# the whole board from 0.37 m blurs as little at 7 mm/s (still_speed_for).
+EXPOSURE = 1 / 30  # [s]
+IMAGE_BLUR = 0.4  # [px] a frame's blur at the still speed, in the near views
+NEAREST = 5  # percentile of a view's depths taken as its nearest (its board, not its hand)
 SLOT_OBJECTS = ("cell", "teach", "policy")  # in an assembly, each slot's own
 
 
@@ -158,6 +166,13 @@ class SkillNode(BehaviourWithPorts):
         self.logger.debug(f"{self.name}: {message}")
         return Status.FAILURE
 
+    def still_for_far_view(self, frame: RGBDFrame | None) -> None:
+        """Count the hand as still as fast as a frame like ``frame`` (the taught one of the
+        view, None: the near views' limit) allows: see :func:`still_speed_for`."""
+        if frame is not None:
+            mask = getattr(self.teach, "tool_mask", None)
+            self.robot.set_still_speed(still_speed_for(frame, self.cell.camera.fx, mask))
+
     def hand_still(self, dwell: float = STILL_TIME) -> bool:
         """Return whether the hand is still and has been for ``dwell`` [s] (a sharp frame);
         if not, the node's activity is settling."""
@@ -240,3 +255,16 @@ def running(node: py_trees.behaviour.Behaviour, message: str, activity: str = ""
     if activity:
         node.activity = activity
     return Status.RUNNING
+
+
+def still_speed_for(frame: RGBDFrame, fx: float, mask: np.ndarray | None = None) -> float:
+    """Return the tool-point speed [m/s] at which a frame like ``frame`` blurs by IMAGE_BLUR
+    over an EXPOSURE: IMAGE_BLUR x Z / (fx x EXPOSURE), Z its scene's nearest depths (the
+    NEAREST percentile, leaving out ``mask``, the hand's own pixels, which move with it); never
+    under the near views' STILL_SPEED. The turn stays under STILL_RATE (0.4 px at any depth)."""
+    depth = frame.depth if mask is None else frame.depth[~mask]
+    depth = depth[depth > 0]
+    if depth.size == 0:
+        return STILL_SPEED
+    z = float(np.percentile(depth, NEAREST))
+    return max(STILL_SPEED, IMAGE_BLUR * z / (fx * EXPOSURE))

@@ -47,6 +47,8 @@ class MoveToPose(SkillNode):
         # the global view is high over the board: free space; the others are near it
         free = self.param("pose") == "global_view"
         self.robot.move_to(goal, self.param("speed"), free_space=free)
+        if free:  # what comes next is the global view's frame, of a board 0.4 m away
+            self.still_for_far_view(getattr(self.teach, "global_frame", None))
         self.start_deadline(self.param("timeout"))
 
     def update(self) -> Status:

@@ -57,6 +57,7 @@ class PBVSRoughLocate(SkillNode):
         self._goal = None
         self.start_deadline(self.param("timeout"))
         self._taught = masked_keyframe(self.teach.global_frame, self.teach.tool_mask)
+        self.still_for_far_view(self.teach.global_frame)
         self._bad_frames = 0
         r = self.cell.board.randomisation
         # What the board's randomisation allows, with a margin; beyond it a fit is not trusted.
@@ -120,6 +121,7 @@ class PBVSRoughLocate(SkillNode):
         self._goal = base @ make_transform(rotvec_matrix(delta[3:]), delta[:3])
         # A step through free space, the camera not capturing until the hand is still again.
         self.robot.move_to(self._goal, free_space=True)
+        self.still_for_far_view(self.teach.global_frame)
         self._moving = True
         self._steps += 1
         return running(

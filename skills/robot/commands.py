@@ -29,6 +29,7 @@ from skills.control.servo import (
     MOVE,
     NO_EVENT,
     PRESS,
+    STILL_SPEED,
     Int,
     Slot,
     Vector,
@@ -113,6 +114,7 @@ class ImpedanceCommands:
         s.ff[:] = 0.0
         s.command[Slot.CONTACT_SPEED] = 0.0  # a move's speed cap ends with the next command
         s.command[Slot.FEED_FORWARD] = 0.0
+        s.command[Slot.STILL_LIMIT] = 0.0  # a far frame's stillness ends with the next command
         s.a_sp[:] = 0.0
 
     def _set_limit_baseline(self) -> None:
@@ -155,9 +157,9 @@ class ImpedanceCommands:
                 those limits), it takes the quicker of the line and the joints' own path
                 (each joint on its own profile, :mod:`skills.control.joint_move`; only a
                 path that stays in the workspace and no lower than the line), and the arm is
-                given the set-point's acceleration. A careful move, given its own ``speed``
-                (the approach's last stretch, straight down to the slot), is the line under
-                the plain impedance.
+                given the set-point's acceleration. Given a slower ``speed`` (the approach's
+                last stretch, straight down to the slot) it is the line under the plain
+                impedance.
             start: where the line starts (default: the current set-point).
             contact_speed: the tool point moves no faster than this [m/s] (0: no cap) until
                 the next command; past it a stiff damper brakes it. A move in contact uses it:
@@ -191,7 +193,8 @@ class ImpedanceCommands:
                 start = s.T_sp.copy()
         acc, jerk = np.array(acc) * scale, np.array(jerk) * scale
         velocity = (lin * scale, ang * scale)
-        # a move at the cell's free-space limits (not a careful one, given its own speed)
+        # a move at the cell's free-space limits (no slower speed asked): the arm is given the
+        # set-point's acceleration, and the joints' own path is planned too
         fast = free_space and speed is None and self.cell.controller.free_space is not None
         line_speeds = velocity
         if free_space:  # at the free-space limits a joint may be the one that limits the move
@@ -228,8 +231,9 @@ class ImpedanceCommands:
             s.command[Slot.DURATION] = trajectory.duration
             s.command[Slot.CONTACT_SPEED] = contact_speed
             # at the free-space limits the arm is given the set-point's acceleration (its
-            # inertia times it), not left to lag and swing about the goal; a careful move
-            # keeps the plain impedance it was tuned and trained with
+            # inertia times it), not left to lag and swing about the goal; a slower move keeps
+            # the plain impedance: fed forward, the last stretch down to the slot stopped
+            # 0.9 mm aside on the joints' friction, where the plain one settles within 0.3 mm
             s.command[Slot.FEED_FORWARD] = 1.0 if fast else 0.0
             s.command[Slot.JOINT_SPACE] = 0.0
             self._set_limit_baseline()
@@ -449,6 +453,13 @@ class ImpedanceCommands:
         R = s.terms.T[:3, :3]
         lag = R.T @ (s.T_sp[:3, 3] - s.terms.T[:3, 3])  # EE frame, as the stiffness is
         return float(np.linalg.norm(R @ (s.K[:3] * lag) + s.ff[:3]))
+
+    @_guarded
+    def set_still_speed(self, speed: float) -> None:
+        """Count the hand as still under ``speed`` [m/s] of the tool point (not less than
+        ``skills.control.servo.STILL_SPEED``) until the next command: for a frame of something
+        far, which the same speed blurs less (:func:`skills.nodes.base.still_speed_for`)."""
+        self._loop.command[Slot.STILL_LIMIT] = max(float(speed), STILL_SPEED)
 
     def still_for(self) -> float:
         """Return how long the hand has been still [s] (0 while it moves): its measured

@@ -146,6 +146,11 @@ class Robot(Protocol):
         is sharp only once it has been still for an exposure and a frame's latency)."""
         ...
 
+    def set_still_speed(self, speed: float) -> None:
+        """Count the hand as still under ``speed`` [m/s] of the tool point until the next
+        command (never under the near views' own limit): for a frame of something far."""
+        ...
+
     def grasp(
         self, width: float, speed: float, force: float, epsilon: float = GRASP_EPSILON
     ) -> None:
