@@ -73,9 +73,9 @@ controller:
     # 2.5 rad/s, 25 rad/s^2, 12500 rad/s^3). Each move is slowed further where a joint would
     # pass half its speed limit (skills/control/joint_speed.py). Before that slowing existed, a
     # RAM run at 1.0 m/s turned joint 4 at 2.73 rad/s (its limit 2.62), one at 0.7 m/s at 2.06.
-    # The line is fed forward with its acceleration (else 4 m/s^2 would let the impedance lag
-    # its set-point by 22 mm); where quicker, a move takes the joints' own path instead, each
-    # joint at 0.7 of its limits, the tool point within max_velocity (skills/control/joint_move.py).
+    # 4 m/s^2 lets the impedance (3000 N/m) lag its set-point by 22 mm at most on a line; where
+    # quicker, a move takes the joints' own path instead, fed forward, each joint at 0.7 of its
+    # limits, the tool point within max_velocity (skills/control/joint_move.py).
     max_velocity: [0.7, 2.0]
     max_acceleration: [4.0, 10.0]
     max_jerk: [100.0, 250.0]

@@ -234,31 +234,22 @@ def _settle_after(robot, goal, **kwargs):
 
 
 @pytest.mark.sim
-def test_a_free_space_move_is_given_its_acceleration_and_comes_to_rest_sooner(ssd_cell):
-    """The move to the global view, fed forward, against the same line under the plain
-    impedance (a cell whose limits near the board are the free-space ones, and no
-    ``free_space``: nothing fed forward)."""
-    import dataclasses
-
+def test_a_joint_space_move_is_given_its_acceleration_and_comes_to_rest_sooner(ssd_cell):
+    """The SSD's turn down to its socket in joint space (fed forward, its redundancy held)
+    against the same goal by the line under the plain impedance."""
     teach = load_teach(ssd_cell)
-    fs = ssd_cell.controller.free_space
-    plain = dataclasses.replace(
-        ssd_cell,
-        controller=dataclasses.replace(
-            ssd_cell.controller,
-            max_velocity=fs.max_velocity,
-            max_acceleration=fs.max_acceleration,
-            max_jerk=fs.max_jerk,
-            free_space=None,
-        ),
-    )
+    approach = teach.T_detailed @ pose_matrix((0.0, 0.0, -0.04))
+    speed = ssd_cell.controller.free_space.max_velocity[0]
     settled = {}
-    for cell in (ssd_cell, plain):
-        with taught_robot(cell, teach.robot_seed) as robot:
-            settled[cell is plain] = _settle_after(robot, teach.T_global, free_space=True)
-    (fed, fed_far, _), (free, free_far, _) = settled[False], settled[True]
-    assert fed < 0.75 * free  # measured: 0.39 s against 0.61 s
-    assert fed_far < 0.5 * free_far  # 2.2 mm against 8.9 mm past the goal
+    for line in (False, True):
+        with taught_robot(ssd_cell, teach.robot_seed) as robot:
+            _settle_after(robot, teach.T_global, free_space=True)
+            settled[line] = _settle_after(
+                robot, approach, free_space=True, speed=speed if line else None
+            )
+    (joint, joint_far, _), (plain, plain_far, _) = settled[False], settled[True]
+    assert joint < 0.5 * plain  # measured: 0.085 s against 0.29 s
+    assert joint_far < plain_far
 
 
 @pytest.mark.sim

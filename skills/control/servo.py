@@ -83,15 +83,13 @@ class Slot(enum.IntEnum):
     # [m/s] a move's speed cap in contact, kept through the hold that follows it (0: none)
     CONTACT_SPEED = 15
     STILL_SINCE = 16  # [s] since when the hand has been still (STILL_SPEED; -1: moving)
-    # move: 1 to add the set-point's acceleration times the arm's Cartesian inertia (a move in
-    # free space, :func:`_feed_forward`), 0 for none
-    FEED_FORWARD = 17
     # move: 1 if its profiles are the seven joints' (a joint-space move: the set-point is the
-    # tool point of the reference joint angles), 0 if they are the straight line's
-    JOINT_SPACE = 18
+    # tool point of the reference joint angles, fed forward, :func:`_feed_forward`), 0 if they
+    # are the straight line's
+    JOINT_SPACE = 17
     # [m/s] the tool-point speed under which the hand counts as still (0: STILL_SPEED), set
     # for a frame of something far (ImpedanceCommands.set_still_speed); reset by a command
-    STILL_LIMIT = 19
+    STILL_LIMIT = 18
 
 
 class Int(enum.IntEnum):
@@ -163,7 +161,7 @@ class State(NamedTuple):
     wrench: np.ndarray  # (6,) estimated external wrench, EE frame
     T_sp: np.ndarray  # (4, 4) set-point
     v_sp: np.ndarray  # (6,) set-point twist
-    a_sp: np.ndarray  # (6,) set-point acceleration (a move's; zero otherwise)
+    a_sp: np.ndarray  # (6,) set-point acceleration (a joint-space move's; zero otherwise)
     ff: np.ndarray  # (6,) feed-forward wrench, base frame
     K: np.ndarray  # (6,) stiffness
     D: np.ndarray  # (6,) damping
@@ -315,11 +313,8 @@ def _line_setpoint(state, elapsed):
     _rodrigues(axis, pos[3], state.T_start, state.T_sp)
     R0 = state.T_start
     for r in range(3):
-        w = R0[r, 0] * axis[0] + R0[r, 1] * axis[1] + R0[r, 2] * axis[2]  # base frame
         state.v_sp[r] = vel[r]
-        state.v_sp[3 + r] = w * vel[3]
-        state.a_sp[r] = acc[r]
-        state.a_sp[3 + r] = w * acc[3]  # the axis is fixed: no other angular acceleration
+        state.v_sp[3 + r] = (R0[r, 0] * axis[0] + R0[r, 1] * axis[1] + R0[r, 2] * axis[2]) * vel[3]
 
 
 @njit(cache=True)
@@ -453,7 +448,7 @@ def command(params, state, t):
     tau = impedance_torque(
         state.terms.J, error, velocity_error, state.K, state.D, state.terms.g, state.ff
     )
-    if state.ints[Int.MODE] == MOVE and state.command[Slot.FEED_FORWARD] > 0.0:
+    if state.ints[Int.MODE] == MOVE and state.command[Slot.JOINT_SPACE] > 0.0:
         tau += _feed_forward(state)
     tau = limit_torque(tau, state.tau, params.torque_rate, params.dt, params.tau_limits)
     state.tau[:] = tau
@@ -469,16 +464,18 @@ NULL_DAMPING = 2.0 * np.sqrt(NULL_STIFFNESS)  # [Nm s/rad]
 
 @njit(cache=True)
 def _feed_forward(state):
-    """Return a free-space move's feed-forward torque [Nm]: J^T Lambda a_sp, the torque that
-    gives the tool point the set-point's acceleration with the arm's Cartesian inertia
+    """Return a joint-space move's feed-forward torque [Nm]: J^T Lambda a_sp, the torque
+    that gives the tool point the set-point's acceleration with the arm's Cartesian inertia
     Lambda = (J M^-1 J^T)^-1 (Khatib's operational-space feed-forward, from the controller's
-    model); in a joint-space move also the null-space torque N^T (K_n (q_ref - q) +
-    D_n (dq_ref - dq)), N^T = I - J^T Lambda J M^-1, which keeps the redundant joints on
-    their reference without moving the tool point.
+    model), and the null-space torque N^T (K_n (q_ref - q) + D_n (dq_ref - dq)),
+    N^T = I - J^T Lambda J M^-1, which keeps the redundant joints on their reference without
+    moving the tool point.
 
     Without the feed-forward an impedance lags an accelerating set-point by (Lambda / K) a,
     and once the set-point stops the arm catches up and swings about it on its spring: 9 mm
     and 0.6 s after a move at 0.7 m/s and 4 m/s^2 (3000 N/m, the damping of a unit mass).
+    Without the null-space torque the joints the impedance leaves free settle elsewhere
+    after it (the straight pushes from the detailed view then drift; docs/skill.md).
     """
     J, M, a = state.terms.J, state.terms.M, state.a_sp
     n = J.shape[1]
@@ -492,16 +489,15 @@ def _feed_forward(state):
                 A[r, c] += J[r, k] * X[c, k]
     f = solve_spd(A, a.copy())  # Lambda a
     tau = np.zeros(n)
-    if state.command[Slot.JOINT_SPACE] > 0.0:
+    for k in range(n):
+        tau[k] = NULL_STIFFNESS * (state.q_ref[k] - state.q[k])
+        tau[k] += NULL_DAMPING * (state.dq_ref[k] - state.dq[k])
+    b = np.zeros(6)  # J M^-1 tau
+    for r in range(6):
         for k in range(n):
-            tau[k] = NULL_STIFFNESS * (state.q_ref[k] - state.q[k])
-            tau[k] += NULL_DAMPING * (state.dq_ref[k] - state.dq[k])
-        b = np.zeros(6)  # J M^-1 tau
-        for r in range(6):
-            for k in range(n):
-                b[r] += X[r, k] * tau[k]
-        # its task-space part taken off: N^T tau = tau - J^T Lambda J M^-1 tau
-        f -= solve_spd(A, b)
+            b[r] += X[r, k] * tau[k]
+    # its task-space part taken off: N^T tau = tau - J^T Lambda J M^-1 tau
+    f -= solve_spd(A, b)
     for k in range(n):
         for r in range(6):
             tau[k] += J[r, k] * f[r]

@@ -113,7 +113,6 @@ class ImpedanceCommands:
         s.v_sp[:] = 0.0
         s.ff[:] = 0.0
         s.command[Slot.CONTACT_SPEED] = 0.0  # a move's speed cap ends with the next command
-        s.command[Slot.FEED_FORWARD] = 0.0
         s.command[Slot.STILL_LIMIT] = 0.0  # a far frame's stillness ends with the next command
         s.a_sp[:] = 0.0
 
@@ -156,10 +155,10 @@ class ImpedanceCommands:
                 cell's ``controller.free_space`` limits. Given no ``speed`` (and the cell
                 those limits), it takes the quicker of the line and the joints' own path
                 (each joint on its own profile, :mod:`skills.control.joint_move`; only a
-                path that stays in the workspace and no lower than the line), and the arm is
-                given the set-point's acceleration. Given a slower ``speed`` (the approach's
-                last stretch, straight down to the slot) it is the line under the plain
-                impedance.
+                path that stays in the workspace and no lower than the line; on it the arm is
+                given the set-point's acceleration and its redundancy is held). Given a slower
+                ``speed`` (the approach's last stretch, straight down to the slot) it is the
+                line. A line is always under the plain impedance.
             start: where the line starts (default: the current set-point).
             contact_speed: the tool point moves no faster than this [m/s] (0: no cap) until
                 the next command; past it a stiff damper brakes it. A move in contact uses it:
@@ -193,8 +192,8 @@ class ImpedanceCommands:
                 start = s.T_sp.copy()
         acc, jerk = np.array(acc) * scale, np.array(jerk) * scale
         velocity = (lin * scale, ang * scale)
-        # a move at the cell's free-space limits (no slower speed asked): the arm is given the
-        # set-point's acceleration, and the joints' own path is planned too
+        # a move at the cell's free-space limits (no slower speed asked): the joints' own path
+        # is planned too
         fast = free_space and speed is None and self.cell.controller.free_space is not None
         line_speeds = velocity
         if free_space:  # at the free-space limits a joint may be the one that limits the move
@@ -230,11 +229,9 @@ class ImpedanceCommands:
             s.command[Slot.T0] = self._now()
             s.command[Slot.DURATION] = trajectory.duration
             s.command[Slot.CONTACT_SPEED] = contact_speed
-            # at the free-space limits the arm is given the set-point's acceleration (its
-            # inertia times it), not left to lag and swing about the goal; a slower move keeps
-            # the plain impedance: fed forward, the last stretch down to the slot stopped
-            # 0.9 mm aside on the joints' friction, where the plain one settles within 0.3 mm
-            s.command[Slot.FEED_FORWARD] = 1.0 if fast else 0.0
+            # a line keeps the plain impedance: fed forward, the redundancy the impedance leaves
+            # free settled elsewhere and the straight pushes from the detailed view drifted;
+            # the last stretch stopped 0.9 mm aside on the joints' friction (docs/skill.md)
             s.command[Slot.JOINT_SPACE] = 0.0
             self._set_limit_baseline()
             s.ints[Int.MODE] = MOVE
@@ -251,7 +248,6 @@ class ImpedanceCommands:
             s.command[Slot.T0] = self._now()
             s.command[Slot.DURATION] = plan.duration
             s.command[Slot.CONTACT_SPEED] = 0.0
-            s.command[Slot.FEED_FORWARD] = 1.0
             s.command[Slot.JOINT_SPACE] = 1.0
             self._set_limit_baseline()
             s.ints[Int.MODE] = MOVE
