@@ -7,6 +7,7 @@ import json
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from skills.errors import SkillsError
@@ -183,7 +184,10 @@ def test_the_wrong_part_and_a_jam_exist_only_in_a_faulty_model(ram_cell):
 def test_a_part_that_cannot_go_in_ends_held_with_the_reason(ram_cell, tmp_path, fault, stops_at):
     result, last = _run(ram_cell, [fault], tmp_path)
     assert not result.success and not result.seated_truth
-    assert result.inserted_depth_mm == pytest.approx(stops_at * 1000, abs=0.2)
+    # On what stops it, never past it; the edge's centre at most half the part's width times
+    # its tilt higher (the rough locate leaves up to 0.5 deg; the fine insert turns nothing).
+    tilt = ram_cell.part.width / 2 * np.tan(np.radians(0.5)) * 1000
+    assert stops_at * 1000 - tilt <= result.inserted_depth_mm <= stops_at * 1000 + 0.05
     said = re.search(
         r"the part stops ([0-9.]+) mm in, short of the seat \(5\.0 mm\)", result.message
     )
