@@ -72,13 +72,12 @@ def test_trajectory_sampling_equals_ruckig():
     start = pose_matrix((0.4, 0.0, 0.3), (3.1, 0.0, 0.0))
     goal = pose_matrix((0.46, 0.03, 0.22), (2.9, 0.15, 0.4))
     trajectory = CartesianTrajectory(start, goal, (0.2, 1.0), (1.0, 3.0), (10.0, 30.0))
-    pos, vel, acc = np.zeros(4), np.zeros(4), np.zeros(4)
+    pos, vel = np.zeros(4), np.zeros(4)
     for t in np.linspace(-0.05, trajectory.duration + 0.1, 301):
-        sample(trajectory.profiles, t, pos, vel, acc)
+        sample(trajectory.profiles, t, pos, vel)
         ref = trajectory._trajectory.at_time(min(max(t, 0.0), trajectory.duration))
         np.testing.assert_allclose(pos, ref[0], atol=TRAJ_ATOL)
         np.testing.assert_allclose(vel, ref[1], atol=TRAJ_ATOL)
-        np.testing.assert_allclose(acc, ref[2], atol=TRAJ_ATOL)
 
 
 def test_joint_space_profiles_sample_as_ruckig():
@@ -96,13 +95,12 @@ def test_joint_space_profiles_sample_as_ruckig():
     reference = Trajectory(7)
     Ruckig(7).calculate(inp, reference)
     assert duration == reference.duration
-    pos, vel, acc = np.zeros(7), np.zeros(7), np.zeros(7)
+    pos, vel = np.zeros(7), np.zeros(7)
     for t in np.linspace(0.0, duration + 0.1, 201):
-        sample(profiles, t, pos, vel, acc)
+        sample(profiles, t, pos, vel)
         ref = reference.at_time(min(t, duration))
         np.testing.assert_allclose(pos, ref[0], atol=1e-9)
         np.testing.assert_allclose(vel, ref[1], atol=1e-9)
-        np.testing.assert_allclose(acc, ref[2], atol=1e-9)
 
 
 @pytest.mark.parametrize("angle", [0.0, 1e-8, 0.3, 2.0, np.pi - 1e-6, np.pi])

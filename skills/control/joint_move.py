@@ -215,6 +215,6 @@ def _line_floor(T_start: np.ndarray, T_goal: np.ndarray, carried_ee: np.ndarray)
 
 
 def _at(profiles: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
-    pos, vel, acc = np.zeros(7), np.zeros(7), np.zeros(7)
-    sample(profiles, t, pos, vel, acc)
+    pos, vel = np.zeros(7), np.zeros(7)
+    sample(profiles, t, pos, vel)
     return pos, vel

@@ -33,13 +33,13 @@ def peak_joint_speed(trajectory: CartesianTrajectory, q0: np.ndarray, arm: ArmMo
     """Return each joint's peak speed [rad/s] along ``trajectory`` from joint angles ``q0``."""
     q = np.array(q0, float)
     peak = np.zeros(7)
-    pos, vel, acc = np.zeros(4), np.zeros(4), np.zeros(4)
+    pos, vel = np.zeros(4), np.zeros(4)
     R0 = trajectory.T_start[:3, :3]
     axis = R0 @ trajectory.axis  # the rotation axis in the base frame
     steps = max(2, int(np.ceil(trajectory.duration / SAMPLE_PERIOD)) + 1)
     dt = trajectory.duration / (steps - 1)
     for k in range(steps):
-        sample(trajectory.profiles, k * dt, pos, vel, acc)
+        sample(trajectory.profiles, k * dt, pos, vel)
         twist = np.concatenate([vel[:3], axis * vel[3]])
         T = arm.pose(q)
         goal = R0 @ rotvec_matrix(trajectory.axis * pos[3])

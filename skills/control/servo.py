@@ -37,7 +37,7 @@ from skills.control.impedance import impedance_torque, limit_torque, rotation_er
 from skills.control.limits import breached
 from skills.control.model import ArmModel
 from skills.control.trajectory import sample
-from skills.control.wrench import ObserverState, solve_spd
+from skills.control.wrench import ObserverState, cholesky, cholesky_solve
 
 HOLD, MOVE, PRESS = 0, 1, 2  # modes
 NO_EVENT, REACHED, FORCE, TRAVEL, TIMEOUT, LIMIT = 0, 1, 2, 3, 4, 5  # events
@@ -289,8 +289,7 @@ def _joint_setpoint(params, state, elapsed):
     """A joint-space move: the set-point is the tool point at the reference joint angles; its
     acceleration is the change of its twist over the tick (the joints' own and the arm's
     turning: J ddq + dJ dq)."""
-    acc = np.zeros(7)
-    sample(state.profiles, elapsed, state.q_ref, state.dq_ref, acc)
+    sample(state.profiles, elapsed, state.q_ref, state.dq_ref)
     ref = state.ref
     chain_pose(params.kinematics, state.q_ref, ref)
     state.T_sp[:, :] = ref.T
@@ -306,8 +305,7 @@ def _joint_setpoint(params, state, elapsed):
 def _line_setpoint(state, elapsed):
     pos = np.zeros(4)
     vel = np.zeros(4)
-    acc = np.zeros(4)
-    sample(state.profiles, elapsed, pos, vel, acc)
+    sample(state.profiles, elapsed, pos, vel)
     axis = state.vectors[Vector.AXIS]
     state.T_sp[:3, 3] = pos[:3]
     _rodrigues(axis, pos[3], state.T_start, state.T_sp)
@@ -477,27 +475,29 @@ def _feed_forward(state):
     Without the null-space torque the joints the impedance leaves free settle elsewhere
     after it (the straight pushes from the detailed view then drift; docs/skill.md).
     """
-    J, M, a = state.terms.J, state.terms.M, state.a_sp
+    J, M = state.terms.J, state.terms.M
     n = J.shape[1]
+    L = cholesky(M)  # factored once for the six rows below
     X = np.empty((6, n))  # rows of (M^-1 J^T)^T
     for r in range(6):
-        X[r] = solve_spd(M, J[r].copy())
+        X[r] = cholesky_solve(L, J[r].copy())
     A = np.zeros((6, 6))  # J M^-1 J^T
     for r in range(6):
         for c in range(6):
             for k in range(n):
                 A[r, c] += J[r, k] * X[c, k]
-    f = solve_spd(A, a.copy())  # Lambda a
     tau = np.zeros(n)
     for k in range(n):
         tau[k] = NULL_STIFFNESS * (state.q_ref[k] - state.q[k])
         tau[k] += NULL_DAMPING * (state.dq_ref[k] - state.dq[k])
+    LA = cholesky(A)  # factored once for both solves
+    f = cholesky_solve(LA, state.a_sp.copy())  # Lambda a
     b = np.zeros(6)  # J M^-1 tau
     for r in range(6):
         for k in range(n):
             b[r] += X[r, k] * tau[k]
     # its task-space part taken off: N^T tau = tau - J^T Lambda J M^-1 tau
-    f -= solve_spd(A, b)
+    f -= cholesky_solve(LA, b)
     for k in range(n):
         for r in range(6):
             tau[k] += J[r, k] * f[r]

@@ -62,16 +62,16 @@ class CartesianTrajectory:
 
 
 @njit(cache=True)
-def sample(profiles, t, pos, vel, acc):
-    """Fill ``pos``, ``vel`` and ``acc`` (4 each) with the trajectory's state at ``t`` [s] from
-    its start.
+def sample(profiles, t, pos, vel):
+    """Fill ``pos`` and ``vel`` (4 each) with the trajectory's state at ``t`` [s] from its
+    start.
 
     Args:
         profiles: :attr:`CartesianTrajectory.profiles` (or a joint-space move's): its first
             ``len(pos)`` rows are sampled.
         t: time since the start [s]; past the end, the goal at rest.
-        pos, vel, acc: outputs, (x, y, z [m], angle [rad]) (or the joints' angles [rad]),
-            their rates and accelerations.
+        pos, vel: outputs, (x, y, z [m], angle [rad]) (or the joints' angles [rad]) and
+            their rates.
     """
     for dof in range(pos.shape[0]):
         phases = profiles[dof]
@@ -82,11 +82,9 @@ def sample(profiles, t, pos, vel, acc):
                 j, a, v, p = phases[k, 1], phases[k, 2], phases[k, 3], phases[k, 4]
                 pos[dof] = p + tau * (v + tau * (a / 2.0 + tau * j / 6.0))
                 vel[dof] = v + tau * (a + tau * j / 2.0)
-                acc[dof] = a + tau * j
                 done = False
                 break
             tau -= phases[k, 0]
         if done:
             pos[dof] = phases[7, 4]
             vel[dof] = phases[7, 3]
-            acc[dof] = phases[7, 2]

@@ -70,9 +70,9 @@ def observer_update(state, gain, filter_gain, dt, momentum, tau_joint, ct_minus_
 
 
 @njit(cache=True)
-def solve_spd(A, b):
-    """Solve A x = b for a symmetric positive definite A (Cholesky)."""
-    n = b.shape[0]
+def cholesky(A):
+    """Return the lower-triangular L with L L^T = A, A symmetric positive definite."""
+    n = A.shape[0]
     L = np.zeros((n, n))
     for i in range(n):
         for j in range(i + 1):
@@ -80,6 +80,19 @@ def solve_spd(A, b):
             for k in range(j):
                 s -= L[i, k] * L[j, k]
             L[i, j] = np.sqrt(s) if i == j else s / L[j, j]
+    return L
+
+
+@njit(cache=True)
+def solve_spd(A, b):
+    """Solve A x = b for a symmetric positive definite A (Cholesky)."""
+    return cholesky_solve(cholesky(A), b)
+
+
+@njit(cache=True)
+def cholesky_solve(L, b):
+    """Solve L L^T x = b, L from :func:`cholesky`."""
+    n = b.shape[0]
     y = np.zeros(n)
     for i in range(n):
         s = b[i]
