@@ -49,6 +49,8 @@ EVENT_REASONS = {
     LIMIT: "limit",
 }
 PRESS_SPEED = 0.005  # [m/s] free-space speed of a press: damping along the axis = force / speed
+# [m/s] a press's speed over the travel the camera says is free (Slot.FREE_TRAVEL): a step's
+FREE_PRESS_SPEED = 0.02
 # Past its speed cap a braked motion meets this damping (a 25 N press's, at its 5 mm/s).
 LIMITER_DAMPING = 5000.0  # [N s/m]
 SPIRAL_SLIP = 1.5  # a spiral's part slides at most this times its path speed (or a press's)
@@ -90,6 +92,9 @@ class Slot(enum.IntEnum):
     # [m/s] the tool-point speed under which the hand counts as still (0: STILL_SPEED), set
     # for a frame of something far (ImpedanceCommands.set_still_speed); reset by a command
     STILL_LIMIT = 18
+    # [m] press: the travel it may cover at FREE_PRESS_SPEED before its own speed caps it
+    # (0: none): how far the part is from anything the camera expects it to touch
+    FREE_TRAVEL = 19
 
 
 class Int(enum.IntEnum):
@@ -379,7 +384,8 @@ def _press_setpoint(params, state, t):
     ramp = 1.0 if ramp_time <= 0 else min(1.0, elapsed / ramp_time)
     # Extra damping along the axis caps the speed of a press that starts in free space,
     # so reaching the surface is not an impact.
-    extra = max(0.0, force / params.press_speed - state.D[0])
+    cap = FREE_PRESS_SPEED if travel < cmd[Slot.FREE_TRAVEL] else params.press_speed
+    extra = max(0.0, force / cap - state.D[0])
     # Joint friction holds back part of a feed-forward push once the arm stops; an integral on
     # the estimated force (only in contact, clamped) delivers the rest, as a force loop does.
     pushing = -state.wrench[2]

@@ -9,7 +9,9 @@ seated depth is always pushed before it is called seated, whatever moment it rea
 seated when a press stopped on force, or a step ended pushed back along the insertion axis, with
 the tool point at the seated pose. A greedy table pushes on in the free state
 (:meth:`skills.rl.qtable.Greedy.act`), and where its answer leaves a pushed contact state
-unchanged for STALL_STEPS steps, the next step takes its best action not yet tried there.
+unchanged for STALL_STEPS steps, the next step takes the untried lateral action the camera's
+correction points to, or else the table's best action not yet tried there. A press from above the
+opening travels at a step's speed until FREE_MARGIN short of it (the camera's seat estimate).
 
 The node's phases (:class:`Phase`); CHECK takes no tick of its own::
 
@@ -46,6 +48,10 @@ MAX_LEAD = 0.003  # [m] the set-point never leads the measured pose by more (~9 
 # own (unbraked, the part struck the key, a chamfer or the slot's floor at 11-17 mm/s: 60-90 N
 # for a millisecond).
 CONTACT_SPEED = 0.005  # [m/s]
+# A press from above the opening runs at a step's speed until this short of it, by the
+# camera's estimate of the seat (its depth error is a tenth of this), then at its own 5 mm/s:
+# what it lands on, it meets no faster than before.
+FREE_MARGIN = 0.001  # [m]
 TARE_TICKS = 5  # ticks of the free-space wrench averaged into its bias (0.1 s at 50 Hz)
 TARE_MAX_FORCE = 15.0  # [N] a free-space bias beyond this is a fault, not model error
 # A part blocked this many times at one depth inside the slot is stopped by something there
@@ -59,6 +65,10 @@ STUCK_MIN_DEPTH = 0.0005  # [m] past the opening: in the slot, not on its edge
 # answer does not work for the part as it sits now: the next step takes its best action not
 # yet tried there. One unchanged step is not enough (joint friction can stall a step).
 STALL_STEPS = 2
+# The camera tells those two apart: a stalled state first takes the untried lateral action its
+# correction points to, where that is past this (the detailed view's median position error is
+# 0.13 mm, docs/vision.md; at the seat, with nothing moving, the SSD's read within 0.03 mm).
+CAMERA_SIDE = 0.0001  # [m]
 
 
 class Phase(enum.Enum):
@@ -253,7 +263,8 @@ class ResidualRLFineInsert(SkillNode):
             r = reward(False, False, s_xy, self._steps, self._limit(), w, kind)
             self._learn(r, done=False)
         u_h = visual_action(s_v, rl.k_p)
-        action = self._learner.act(self._state, self.rng, self._stalled())
+        side = u_h[:2] if np.abs(u_h[:2]).max() > CAMERA_SIDE else None
+        action = self._learner.act(self._state, self.rng, self._stalled(), side)
         self._stall.append(self._state)
         self._tried.add(action)
         self._pending = (self._state, action)
@@ -370,9 +381,14 @@ class ResidualRLFineInsert(SkillNode):
             self._state = tuple(int(s) for s in self.rng.integers(-1, 2, 6))
             return self._check()
         p = self.cell.press
-        self.robot.press(p.force, p.max_travel, p.duration)
+        self.robot.press(p.force, p.max_travel, p.duration, free_travel=self._free_travel())
         self._phase = Phase.PRESS
         return running(self, f"step {self._steps}: investigative press", "press")
+
+    def _free_travel(self) -> float:
+        """How far the press may travel at a step's speed: to FREE_MARGIN short of the
+        slot's opening, where the part's edge is by the camera's estimate of the seat."""
+        return max(0.0, -self._depth() - FREE_MARGIN)
 
     def _after_press(self) -> Status:
         self._presses += 1

@@ -287,6 +287,7 @@ class ImpedanceCommands:
         max_travel: float,
         duration: float,
         spiral: tuple[float, float, float] | None = None,
+        free_travel: float = 0.0,
     ) -> None:
         """Push along EE z with ``force`` [N]; stop at it, at ``max_travel`` [m] or ``duration``.
 
@@ -298,6 +299,9 @@ class ImpedanceCommands:
                 Archimedean spiral in the EE's x-y plane while pushing; the force no longer
                 stops it (a search ends when the part drops by ``max_travel``, or at the
                 radius or the duration).
+            free_travel: the first this much of the travel [m] runs at up to
+                ``servo.FREE_PRESS_SPEED`` (a step's speed), the rest at the press's own: the
+                caller knows the part is that far from anything it could touch.
         """
         if self._refused_while_guiding("press"):
             return
@@ -324,6 +328,7 @@ class ImpedanceCommands:
             Slot.SPIRAL_PITCH: pitch,
             Slot.SPIRAL_SPEED: speed,
             Slot.SPIRAL_RADIUS: radius,
+            Slot.FREE_TRAVEL: max(0.0, float(free_travel)),
         }
         for slot, value in slots.items():
             s.command[slot] = value

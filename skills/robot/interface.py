@@ -109,12 +109,14 @@ class Robot(Protocol):
         max_travel: float,
         duration: float,
         spiral: tuple[float, float, float] | None = None,
+        free_travel: float = 0.0,
     ) -> None:
         """Push along EE z with ``force`` [N]; stop at it, at ``max_travel`` [m] or ``duration``.
 
         With ``spiral`` = (pitch [m], path speed [m/s], largest radius [m]) the tool point also
         follows an Archimedean spiral in the EE's x-y plane, and only the travel (the part
-        dropping in), the radius or the duration end the press.
+        dropping in), the radius or the duration end the press. The first ``free_travel`` [m]
+        may run at a step's speed (the caller knows nothing is that near), the rest at 5 mm/s.
         """
         ...
 
