@@ -252,6 +252,40 @@ def test_a_joint_space_move_is_given_its_acceleration_and_comes_to_rest_sooner(s
     assert joint_far < plain_far
 
 
+def _to_rest(robot, goal, far_speed, **kwargs):
+    """Move, the frame after it a far one; return (joint space?, the set-point's seconds,
+    the seconds from the command to a hand still for STILL_TIME)."""
+    robot.move_to(goal, **kwargs)
+    joint = robot._loop.command[servo.Slot.JOINT_SPACE] == 1.0
+    duration = robot._loop.command[servo.Slot.DURATION]
+    robot.set_still_speed(far_speed)
+    start = robot.state().time
+    for _ in range(5000):
+        robot.advance(0.001)
+        if robot.motion().status.name != "RUNNING" and robot.still_for() >= STILL_TIME:
+            return joint, duration, robot.state().time - start
+    raise AssertionError("the hand did not come to rest")
+
+
+@pytest.mark.sim
+def test_the_joints_path_is_taken_where_a_little_slower_it_rests_sooner(ssd_cell):
+    """A rough locate's step at the global view (50 mm, 5 deg): the joints' path takes longer
+    than the line, by less than REST_ADVANTAGE, and the hand is still sooner on it."""
+    teach = load_teach(ssd_cell)
+    goal = teach.T_global @ pose_matrix((0.05, 0.0, 0.0), (0.0, 0.0, 5.0))
+    speed = ssd_cell.controller.free_space.max_velocity[0]
+    far = 0.0098  # the global view's stillness (far_view_still_speed), docs/skill.md
+    runs = {}
+    for line in (False, True):
+        with taught_robot(ssd_cell, teach.robot_seed) as robot:
+            _settle_after(robot, teach.T_global, free_space=True)
+            runs[line] = _to_rest(robot, goal, far, free_space=True, speed=speed if line else None)
+    (joint, t_joint, rest_joint), (on_line, t_line, rest_line) = runs[False], runs[True]
+    assert joint and not on_line
+    assert t_line < t_joint < t_line + joint_move.REST_ADVANTAGE  # measured 0.26, 0.34 s
+    assert rest_joint < rest_line - 0.1  # measured 0.55 s against 0.75 s
+
+
 @pytest.mark.sim
 def test_the_arm_follows_a_joint_space_move_at_its_joints_speeds_and_rests_at_the_goal(ssd_cell):
     teach = load_teach(ssd_cell)

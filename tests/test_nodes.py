@@ -548,8 +548,9 @@ class _StillRobot:
             self.pose, self.wrench, 0.0
         )
 
-    def press(self, force, travel, duration):
+    def press(self, force, travel, duration, free_travel=0.0):
         self.presses.append(force)
+        self.free_travels = [*getattr(self, "free_travels", []), free_travel]
 
     def hold(self):
         pass
@@ -582,6 +583,29 @@ def test_the_fine_insert_pushes_before_it_calls_a_part_seated(ram_cell, wrench, 
     status = node._after_move()
     assert len(robot.presses) == presses
     assert (status is Status.SUCCESS) == seated
+
+
+@pytest.mark.parametrize("above", [0.004, 0.0005, -0.002])
+def test_the_fine_insert_presses_at_a_steps_speed_to_a_mm_short_of_the_opening(ram_cell, above):
+    """The press's free travel ends FREE_MARGIN short of the opening by the seat estimate;
+    from less than that above it, or in the slot, there is none."""
+    from skills.nodes.residual_rl_fine_insert import FREE_MARGIN
+
+    seat = ram_cell.board.pose.matrix() @ ram_cell.seated_in_board()
+    # the seated pose pulled back along the insertion axis (EE z): the edge `above` the opening
+    pose = seat @ pose_matrix((0.0, 0.0, -(ram_cell.slot.depth + above)))
+    robot = _StillRobot(pose, np.zeros(6))  # nothing touches: unclear, so a press
+    node = make(ResidualRLFineInsert)
+    node.setup(
+        robot=robot, cell=ram_cell, rng=np.random.default_rng(0), teach=1,
+        policy=hand_made_table(ram_cell),
+    )
+    node._T_seated, node._bias, node._checks = seat, np.zeros(6), []
+    node._pending = None
+    node._steps, node._presses, node._vision_misses, node._return = 1, 0, 0, 0.0
+    node._camera_problem, node._learner = "", as_policy(node.policy)
+    node._after_move()
+    assert robot.free_travels == [pytest.approx(max(0.0, above - FREE_MARGIN), abs=1e-9)]
 
 
 class _StepRobot(_StillRobot):
@@ -633,6 +657,28 @@ def test_a_greedy_table_whose_step_leaves_a_pushed_state_unchanged_tries_its_nex
     side = (1, 0, 0, 0, 0, 0)
     table.q[index(side), 0] = 1.0
     assert _actions(node, [side, end, end, end]) == [0, 1, 1, 3]
+
+
+def test_a_stalled_state_first_takes_the_side_the_camera_points_to(ram_cell):
+    """A card on the M.2's key and one on its socket's end read one state; the camera says
+    which side the part must go: once the table's answer has stalled, that side comes first,
+    then the table's order; a correction under CAMERA_SIDE points nowhere."""
+    from skills.nodes.residual_rl_fine_insert import CAMERA_SIDE
+
+    table = new_table(ram_cell, "test")
+    end = (0, 0, -1, 0, -1, 0)
+    order = [1, 3, 0, 5, 4, 2]  # the table's ranking: -x first
+    table.q[index(end), order] = [6.0, 5.0, 4.0, 3.0, 2.0, 1.0]
+    node = _fine_insert_at_seat(ram_cell, table)
+    # the edge 0.5 mm towards -x of its seat (and 0.2 along -y): the camera's correction is +x
+    node._visual_error = lambda: np.array([-0.0005, -0.0002, 0.0, 0.0, 0.0, 0.0])
+    assert _actions(node, [end] * 7) == [1, 1, 0, 3, 5, 4, 2]
+    node = _fine_insert_at_seat(ram_cell, table)
+    node._visual_error = lambda: np.array([0.0, 0.0004, 0.0, 0.0, 0.0, 0.0])  # along y: -y
+    assert _actions(node, [end] * 4) == [1, 1, 3, 0]
+    node = _fine_insert_at_seat(ram_cell, table)
+    node._visual_error = lambda: np.array([-0.9 * CAMERA_SIDE, 0.0, 0.0, 0.0, 0.0, 0.0])
+    assert _actions(node, [end] * 4) == [1, 1, 3, 0]  # too small to say: the table's order
 
 
 def test_a_state_not_pushed_back_keeps_the_tables_answer(ram_cell):

@@ -42,6 +42,12 @@ FOLLOW_STEP = 0.005  # [m, rad] the line is followed to its end in steps of abou
 # turning the hand dips 2-3 mm before it rises
 CLEARANCE = 0.005
 RETIMES = 3  # slower plans tried where the tool point would pass its free-space speeds
+# A line under the plain impedance arrives lagging its set-point and rings before the hand is
+# still; on the joints' path, fed forward, the arm rests sooner: on the SSD's turn 0.085 s
+# after the set-point's arrival against the line's 0.29 s (tests/test_cycle.py), after a
+# rough locate's 50 mm step the line's 0.46 s. So the joints' path is taken where it arrives
+# no more than this later than the line: the hand is still sooner all the same.
+REST_ADVANTAGE = 0.2  # [s]
 IK_TOL = 1e-7  # [m, rad]
 
 

@@ -19,7 +19,7 @@ import numpy as np
 
 from skills.control import fr3, limits
 from skills.control.impedance import damping_from_stiffness
-from skills.control.joint_move import carried_points, plan_joint_move
+from skills.control.joint_move import REST_ADVANTAGE, carried_points, plan_joint_move
 from skills.control.joint_speed import slowed_limits
 from skills.control.model import ArmModel
 from skills.control.servo import (
@@ -217,7 +217,7 @@ class ImpedanceCommands:
                 carried_points(getattr(self.cell, "part", None)),
                 self.cell.safety.joint_margin,
             )
-            if plan is not None and plan.duration < trajectory.duration:
+            if plan is not None and plan.duration < trajectory.duration + REST_ADVANTAGE:
                 self._start_joint_move(plan)
                 return
         with self._guard():
