@@ -107,7 +107,7 @@ franka:                   # a real arm's own reflexes (libfranka setCollisionBeh
 
 rl:
   alpha: 0.5
-  alpha_far: 0.0           # the paper's schedule: vision alone 2 mm out (docs/skill.md)
+  alpha_far: 0.0          # the paper's schedule: vision alone 2 mm out (docs/skill.md)
   alpha_range: 0.002      # m
   step: 0.002
   k_p: [1.0, 1.0, 0.3, 0.0, 0.0, 0.0]

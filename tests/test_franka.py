@@ -54,10 +54,16 @@ def test_holds_moves_and_presses_on_travel(franky, ram_cell):
         moved = robot.state().pose_ee_in_base[:3, 3] - p0
         assert moved[0] == pytest.approx(0.02, abs=MOVE_ATOL)
         assert np.linalg.norm(moved[1:]) < MOVE_ATOL
-        robot.press(10.0, 0.003, 3.0)  # free space: nothing to push on
-        result = _wait(robot)
-        assert result.reason == "travel"
-        assert result.travel >= 0.003
+        robot.press(10.0, 0.006, 3.0)  # free space: nothing to push on
+        plain = _wait(robot)
+        assert plain.reason == "travel"
+        assert plain.travel >= 0.006
+        # the first 4 mm known to be free (the caller says so) at up to a step's speed
+        robot.press(10.0, 0.006, 3.0, free_travel=0.004)
+        free = _wait(robot)
+        assert free.reason == "travel"
+        assert free.travel >= 0.006
+        assert free.duration < 0.7 * plain.duration  # measured: 1.17 s against 2.15 s
         assert not robot.fault
         timing = robot.timing()
         assert timing["window"] == timing["ticks"] > 1500  # every tick of the session timed

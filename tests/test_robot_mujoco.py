@@ -175,35 +175,41 @@ def test_press_stops_at_timeout(ram_robot):
 def _landing(cell, model, rng, free_travel):
     """Press from 2 mm over the slot's opening, beside it, down on to the board; return the
     press's result, its seconds, the peak axial speed [m/s] up to 1 mm short of the free
-    travel and from 0.5 mm past it, and the true peak contact force [N]."""
+    travel and from 0.5 mm past it, the peak speed across the axis [m/s] and the true peak
+    contact force [N]."""
     with MujocoRobot(cell, rng, model=model) as robot:
         robot.reset_to_pose(robot.slot_pose() @ cell.ee_in_slot(0.002, dy=0.02))
         robot.advance(0.2)
         start = robot.state()
         axis, p0 = start.pose_ee_in_base[:3, 2], start.pose_ee_in_base[:3, 3]
         robot.press(cell.press.force, 0.03, 5.0, free_travel=free_travel)
-        early = late = 0.0
+        early = late = across = 0.0
         while robot.motion().status is MotionStatus.RUNNING and robot.state().time < 6.0:
             robot.advance(0.001)
             travel = float(axis @ (robot.state().pose_ee_in_base[:3, 3] - p0))
-            speed = float(axis @ robot.state().twist_ee_in_base[:3])
+            v = robot.state().twist_ee_in_base[:3]
+            speed = float(axis @ v)
+            if robot.truth().max_contact_force == 0.0:
+                across = max(across, float(np.linalg.norm(v - speed * axis)))
             if travel < free_travel - 0.001:
                 early = max(early, speed)
             elif travel > free_travel + 0.0005:
                 late = max(late, speed)
         result = robot.motion()
         seconds = robot.state().time - start.time
-        return result, seconds, early, late, robot.truth().max_contact_force
+        return result, seconds, early, late, across, robot.truth().max_contact_force
 
 
 @pytest.mark.sim
 def test_a_press_runs_its_free_travel_at_a_steps_speed_and_lands_at_its_own(
     ram_cell, ram_model, rng
 ):
-    plain, t_plain, _, late_plain, peak_plain = _landing(ram_cell, ram_model, rng, 0.0)
+    plain, t_plain, _, late_plain, across_plain, peak_plain = _landing(
+        ram_cell, ram_model, rng, 0.0
+    )
     assert plain.reason == "force"
     free_travel = plain.travel - 0.002  # to 2 mm short of the board
-    free, t_free, early, late, peak = _landing(ram_cell, ram_model, rng, free_travel)
+    free, t_free, early, late, across, peak = _landing(ram_cell, ram_model, rng, free_travel)
     assert free.reason == "force"
     assert free.travel == pytest.approx(plain.travel, abs=TRAVEL_ATOL)  # on the same board
     cap = servo.PRESS_SPEED * (1 + CAP_RTOL)
@@ -212,6 +218,9 @@ def test_a_press_runs_its_free_travel_at_a_steps_speed_and_lands_at_its_own(
     assert late < cap  # and at the press's own speed where it lands
     assert t_free < t_plain - 0.5 * free_travel / servo.PRESS_SPEED
     assert peak < peak_plain * 1.1 + 2.0  # it meets the board no harder
+    # slowed down gently, it does not kick the arm sideways (measured: 2.3 mm/s, 1.2 plain;
+    # braked at once at the free travel's end, 18 mm/s)
+    assert across_plain < servo.PRESS_SPEED and across < servo.PRESS_SPEED
 
 
 def descend(cell, model, rng, dx=0.0, dy=0.0, tilt_deg=0.0):

@@ -49,8 +49,11 @@ EVENT_REASONS = {
     LIMIT: "limit",
 }
 PRESS_SPEED = 0.005  # [m/s] free-space speed of a press: damping along the axis = force / speed
-# [m/s] a press's speed over the travel the camera says is free (Slot.FREE_TRAVEL): a step's
+# [m/s] a press's speed over the travel the caller knows is free (Slot.FREE_TRAVEL): a step's
 FREE_PRESS_SPEED = 0.02
+# [m/s^2] it slows to its own speed by the free travel's end at this: braked at once, from
+# 20 to 5 mm/s, the PCIe card's arm kicked sideways at 17 mm/s and met the housing at 58 N
+FREE_PRESS_DECELERATION = 0.2
 # Past its speed cap a braked motion meets this damping (a 25 N press's, at its 5 mm/s).
 LIMITER_DAMPING = 5000.0  # [N s/m]
 SPIRAL_SLIP = 1.5  # a spiral's part slides at most this times its path speed (or a press's)
@@ -384,7 +387,10 @@ def _press_setpoint(params, state, t):
     ramp = 1.0 if ramp_time <= 0 else min(1.0, elapsed / ramp_time)
     # Extra damping along the axis caps the speed of a press that starts in free space,
     # so reaching the surface is not an impact.
-    cap = FREE_PRESS_SPEED if travel < cmd[Slot.FREE_TRAVEL] else params.press_speed
+    cap = params.press_speed
+    left = cmd[Slot.FREE_TRAVEL] - travel  # free travel still ahead [m]
+    if left > 0.0:
+        cap = min(FREE_PRESS_SPEED, np.sqrt(cap**2 + 2.0 * FREE_PRESS_DECELERATION * left))
     extra = max(0.0, force / cap - state.D[0])
     # Joint friction holds back part of a feed-forward push once the arm stops; an integral on
     # the estimated force (only in contact, clamped) delivers the rest, as a force loop does.
