@@ -66,9 +66,11 @@ STUCK_MIN_DEPTH = 0.0005  # [m] past the opening: in the slot, not on its edge
 # yet tried there. One unchanged step is not enough (joint friction can stall a step).
 STALL_STEPS = 2
 # The camera tells those two apart: a stalled state first takes the untried lateral action its
-# correction points to, where that is past this (the detailed view's median position error is
-# 0.13 mm, docs/vision.md; at the seat, with nothing moving, the SSD's read within 0.03 mm).
-CAMERA_SIDE = 0.0001  # [m]
+# correction points to, along an axis where that correction is past the slot's play there (half
+# its clearance: the part could be in the opening from where the hand is) by more than the
+# camera's own error (the detailed view's median position error is 0.13 mm, docs/vision.md; at
+# the seat, with nothing moving, the SSD's read within 0.03 mm).
+CAMERA_ERROR = 0.0001  # [m]
 
 
 class Phase(enum.Enum):
@@ -263,7 +265,7 @@ class ResidualRLFineInsert(SkillNode):
             r = reward(False, False, s_xy, self._steps, self._limit(), w, kind)
             self._learn(r, done=False)
         u_h = visual_action(s_v, rl.k_p)
-        side = u_h[:2] if np.abs(u_h[:2]).max() > CAMERA_SIDE else None
+        side = self._camera_side(u_h)
         action = self._learner.act(self._state, self.rng, self._stalled(), side)
         self._stall.append(self._state)
         self._tried.add(action)
@@ -298,6 +300,16 @@ class ResidualRLFineInsert(SkillNode):
             f"s_xy {np.linalg.norm(s_v[:2]) * 1000:.2f} mm",
             "step",
         )
+
+    def _camera_side(self, u_h: np.ndarray) -> np.ndarray | None:
+        """The camera's lateral correction (EE x, y [m]) where it says which side the part
+        must go: past the slot's play by more than the camera's error on an axis (the other
+        axis zeroed where it is not); None where it says nothing the contact could not."""
+        slot = self.cell.slot
+        beyond = np.abs(u_h[:2]) - (np.array([slot.end_clearance, slot.clearance]) / 2)
+        if beyond.max() <= CAMERA_ERROR:
+            return None
+        return np.where(beyond > CAMERA_ERROR, u_h[:2], 0.0)
 
     def _stalled(self) -> frozenset:
         """The actions to pass over: those taken since the state last changed, once it has
