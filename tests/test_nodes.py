@@ -659,35 +659,6 @@ def test_a_greedy_table_whose_step_leaves_a_pushed_state_unchanged_tries_its_nex
     assert _actions(node, [side, end, end, end]) == [0, 1, 1, 3]
 
 
-def test_a_stalled_state_first_takes_the_side_the_camera_points_to(ram_cell):
-    """A card on the M.2's key and one on its socket's end read one state; the camera says
-    which side the part must go where its correction is past the slot's play on that axis
-    (half its clearance) by more than the camera's error: once the table's answer has
-    stalled, that side comes first, then the table's order."""
-    from skills.nodes.residual_rl_fine_insert import CAMERA_ERROR
-
-    slot = ram_cell.slot
-    play_x, play_y = slot.end_clearance / 2, slot.clearance / 2  # RAM: 0.4, 0.15 mm
-    table = new_table(ram_cell, "test")
-    end = (0, 0, -1, 0, -1, 0)
-    order = [1, 3, 0, 5, 4, 2]  # the table's ranking: -x first
-    table.q[index(end), order] = [6.0, 5.0, 4.0, 3.0, 2.0, 1.0]
-    node = _fine_insert_at_seat(ram_cell, table)
-    # the edge towards -x of its seat, past the play: the camera's correction is +x (the
-    # 0.1 mm towards -y is within the play: it says nothing there)
-    off_x = play_x + 2 * CAMERA_ERROR
-    node._visual_error = lambda: np.array([-off_x, -0.0001, 0.0, 0.0, 0.0, 0.0])
-    assert _actions(node, [end] * 7) == [1, 1, 0, 3, 5, 4, 2]
-    node = _fine_insert_at_seat(ram_cell, table)
-    off_y = play_y + 2 * CAMERA_ERROR  # along y: -y
-    node._visual_error = lambda: np.array([0.0, off_y, 0.0, 0.0, 0.0, 0.0])
-    assert _actions(node, [end] * 4) == [1, 1, 3, 0]
-    node = _fine_insert_at_seat(ram_cell, table)
-    within = play_x + 0.5 * CAMERA_ERROR  # the part could be in the opening: the table's order
-    node._visual_error = lambda: np.array([-within, 0.0, 0.0, 0.0, 0.0, 0.0])
-    assert _actions(node, [end] * 4) == [1, 1, 3, 0]
-
-
 def test_a_state_not_pushed_back_keeps_the_tables_answer(ram_cell):
     table = new_table(ram_cell, "test")
     side = (1, 0, 0, 0, 0, 0)  # a side wall's friction, nothing pushing back along the axis

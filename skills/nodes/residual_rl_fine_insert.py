@@ -9,9 +9,9 @@ seated depth is always pushed before it is called seated, whatever moment it rea
 seated when a press stopped on force, or a step ended pushed back along the insertion axis, with
 the tool point at the seated pose. A greedy table pushes on in the free state
 (:meth:`skills.rl.qtable.Greedy.act`), and where its answer leaves a pushed contact state
-unchanged for STALL_STEPS steps, the next step takes the untried lateral action the camera's
-correction points to, or else the table's best action not yet tried there. A press from above the
-opening travels at a step's speed until FREE_MARGIN short of it (the camera's seat estimate).
+unchanged for STALL_STEPS steps, the next step takes its best action not yet tried there. A press
+from above the opening travels at a step's speed until FREE_MARGIN short of it (the camera's seat
+estimate).
 
 The node's phases (:class:`Phase`); CHECK takes no tick of its own::
 
@@ -65,12 +65,6 @@ STUCK_MIN_DEPTH = 0.0005  # [m] past the opening: in the slot, not on its edge
 # answer does not work for the part as it sits now: the next step takes its best action not
 # yet tried there. One unchanged step is not enough (joint friction can stall a step).
 STALL_STEPS = 2
-# The camera tells those two apart: a stalled state first takes the untried lateral action its
-# correction points to, along an axis where that correction is past the slot's play there (half
-# its clearance: the part could be in the opening from where the hand is) by more than the
-# camera's own error (the detailed view's median position error is 0.13 mm, docs/vision.md; at
-# the seat, with nothing moving, the SSD's read within 0.03 mm).
-CAMERA_ERROR = 0.0001  # [m]
 
 
 class Phase(enum.Enum):
@@ -265,8 +259,7 @@ class ResidualRLFineInsert(SkillNode):
             r = reward(False, False, s_xy, self._steps, self._limit(), w, kind)
             self._learn(r, done=False)
         u_h = visual_action(s_v, rl.k_p)
-        side = self._camera_side(u_h)
-        action = self._learner.act(self._state, self.rng, self._stalled(), side)
+        action = self._learner.act(self._state, self.rng, self._stalled())
         self._stall.append(self._state)
         self._tried.add(action)
         self._pending = (self._state, action)
@@ -300,16 +293,6 @@ class ResidualRLFineInsert(SkillNode):
             f"s_xy {np.linalg.norm(s_v[:2]) * 1000:.2f} mm",
             "step",
         )
-
-    def _camera_side(self, u_h: np.ndarray) -> np.ndarray | None:
-        """The camera's lateral correction (EE x, y [m]) where it says which side the part
-        must go: past the slot's play by more than the camera's error on an axis (the other
-        axis zeroed where it is not); None where it says nothing the contact could not."""
-        slot = self.cell.slot
-        beyond = np.abs(u_h[:2]) - (np.array([slot.end_clearance, slot.clearance]) / 2)
-        if beyond.max() <= CAMERA_ERROR:
-            return None
-        return np.where(beyond > CAMERA_ERROR, u_h[:2], 0.0)
 
     def _stalled(self) -> frozenset:
         """The actions to pass over: those taken since the state last changed, once it has

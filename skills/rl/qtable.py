@@ -204,17 +204,9 @@ class Greedy:
     def __init__(self, table: QTable):
         self.table = table
 
-    def act(
-        self,
-        state: tuple,
-        rng: np.random.Generator,
-        tried: frozenset = frozenset(),
-        toward: np.ndarray | None = None,
-    ) -> int:
+    def act(self, state: tuple, rng: np.random.Generator, tried: frozenset = frozenset()) -> int:
         """Return the best action of ``state`` that is not in ``tried`` (actions that have not
         changed the contact where the part sits now); the best of all once all were tried.
-        Given the camera's correction ``toward`` (EE x, y [m]), a stalled state (``tried``
-        not empty) first takes the untried lateral action it points to.
 
         In the free state (no component over its threshold, after the investigative press
         too) the answer is to push on along the insertion axis (:data:`PUSH`), whatever the
@@ -223,11 +215,6 @@ class Greedy:
         """
         if not any(state):
             return PUSH
-        if tried and toward is not None and len(tried) < N_ACTIONS:
-            axis = int(np.argmax(np.abs(toward[:2])))
-            action = 2 * axis + (0 if toward[axis] >= 0 else 1)
-            if action not in tried:
-                return action
         return self.table.greedy(state, rng, tried if len(tried) < N_ACTIONS else frozenset())
 
     def observe(self, state, action, reward, next_state, done) -> None:
@@ -249,16 +236,9 @@ class Learner(Greedy):
         self.epsilon, self.learning_rate, self.discount = epsilon, learning_rate, discount
         self.reward_kind = reward_kind
 
-    def act(
-        self,
-        state: tuple,
-        rng: np.random.Generator,
-        tried: frozenset = frozenset(),
-        toward: np.ndarray | None = None,
-    ) -> int:
-        """Return an epsilon-greedy action (``tried`` and ``toward`` are not used: exploration
-        already varies the choice, and the update learns the greedy values whatever was
-        chosen)."""
+    def act(self, state: tuple, rng: np.random.Generator, tried: frozenset = frozenset()) -> int:
+        """Return an epsilon-greedy action (``tried`` is not used: exploration already varies
+        the choice, and the update learns the greedy values whatever was chosen)."""
         return self.table.act(state, rng, self.epsilon)
 
     def observe(self, state, action, reward, next_state, done) -> None:
