@@ -542,6 +542,7 @@ class _StillRobot:
 
     def __init__(self, pose, wrench):
         self.pose, self.wrench, self.presses = pose, np.asarray(wrench, float), []
+        self.free_travels = []  # each press's free travel [m]
 
     def state(self):
         return dataclasses.make_dataclass("S", ["pose_ee_in_base", "wrench_ee", "time"])(
@@ -550,13 +551,28 @@ class _StillRobot:
 
     def press(self, force, travel, duration, free_travel=0.0):
         self.presses.append(force)
-        self.free_travels = [*getattr(self, "free_travels", []), free_travel]
+        self.free_travels.append(free_travel)
 
     def hold(self):
         pass
 
     def still_for(self):
         return 1.0  # still for as long as anyone asks
+
+
+def _fine_insert_after_a_step(cell, robot, seat):
+    """The node as initialise() leaves it after one step, its seat estimate ``seat`` (no
+    camera needed)."""
+    node = make(ResidualRLFineInsert)
+    node.setup(
+        robot=robot, cell=cell, rng=np.random.default_rng(0), teach=1,
+        policy=hand_made_table(cell),
+    )
+    node._T_seated, node._bias, node._checks = seat, np.zeros(6), []
+    node._pending = ((0, 0, 0, 0, 0, 0), 4)  # the step's (state, action), waiting for its reward
+    node._steps, node._presses, node._vision_misses, node._return = 1, 0, 0, 0.0
+    node._camera_problem, node._learner = "", as_policy(node.policy)
+    return node
 
 
 @pytest.mark.parametrize(
@@ -570,17 +586,7 @@ class _StillRobot:
 def test_the_fine_insert_pushes_before_it_calls_a_part_seated(ram_cell, wrench, presses, seated):
     seat = ram_cell.board.pose.matrix() @ ram_cell.seated_in_board()
     robot = _StillRobot(seat, wrench)
-    node = make(ResidualRLFineInsert)
-    node.setup(
-        robot=robot, cell=ram_cell, rng=np.random.default_rng(0), teach=1,
-        policy=hand_made_table(ram_cell),
-    )
-    # the node as initialise() leaves it after one step, at the seat (no camera needed)
-    node._T_seated, node._bias, node._checks = seat, np.zeros(6), []
-    node._pending = ((0, 0, 0, 0, 0, 0), 4)  # the step's (state, action), waiting for its reward
-    node._steps, node._presses, node._vision_misses, node._return = 1, 0, 0, 0.0
-    node._camera_problem, node._learner = "", as_policy(node.policy)
-    status = node._after_move()
+    status = _fine_insert_after_a_step(ram_cell, robot, seat)._after_move()
     assert len(robot.presses) == presses
     assert (status is Status.SUCCESS) == seated
 
@@ -595,16 +601,7 @@ def test_the_fine_insert_presses_at_a_steps_speed_to_a_mm_short_of_the_opening(r
     # the seated pose pulled back along the insertion axis (EE z): the edge `above` the opening
     pose = seat @ pose_matrix((0.0, 0.0, -(ram_cell.slot.depth + above)))
     robot = _StillRobot(pose, np.zeros(6))  # nothing touches: unclear, so a press
-    node = make(ResidualRLFineInsert)
-    node.setup(
-        robot=robot, cell=ram_cell, rng=np.random.default_rng(0), teach=1,
-        policy=hand_made_table(ram_cell),
-    )
-    node._T_seated, node._bias, node._checks = seat, np.zeros(6), []
-    node._pending = None
-    node._steps, node._presses, node._vision_misses, node._return = 1, 0, 0, 0.0
-    node._camera_problem, node._learner = "", as_policy(node.policy)
-    node._after_move()
+    _fine_insert_after_a_step(ram_cell, robot, seat)._after_move()
     assert robot.free_travels == [pytest.approx(max(0.0, above - FREE_MARGIN), abs=1e-9)]
 
 

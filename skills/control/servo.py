@@ -49,7 +49,8 @@ EVENT_REASONS = {
     LIMIT: "limit",
 }
 PRESS_SPEED = 0.005  # [m/s] free-space speed of a press: damping along the axis = force / speed
-# [m/s] a press's speed over the travel the caller knows is free (Slot.FREE_TRAVEL): a step's
+# [m/s] a press's speed over the travel the caller knows is free (Slot.FREE_TRAVEL): the fine
+# insert's step speed (its STEP_SPEED), at which a part is brought near a surface anyway
 FREE_PRESS_SPEED = 0.02
 # [m/s^2] it slows to its own speed by the free travel's end at this: braked at once, from
 # 20 to 5 mm/s, the PCIe card's arm kicked sideways at 17 mm/s and met the housing at 58 N
