@@ -171,7 +171,7 @@ def test_a_free_space_turn_takes_the_joints_own_path_where_it_is_quicker_and_wit
     plan = joint_move.plan_joint_move(
         arm, q, start, goal, fast[0], (np.array(box.low), np.array(box.high)), carried, 0.02
     )
-    assert plan is not None and plan.duration < 0.85 * line.duration  # 1.8 s against 2.3 s
+    assert plan is not None and plan.duration < 0.7 * line.duration  # 1.5 s against 2.4 s
     np.testing.assert_allclose(arm.pose(plan.q_goal), goal, atol=1e-6)
     floor = joint_move._line_floor(start, goal, carried)
     allowed = joint_move.SPEED_SHARE * np.array(fr3.JOINT_SPEED_LIMITS)
@@ -183,6 +183,62 @@ def test_a_free_space_turn_takes_the_joints_own_path_where_it_is_quicker_and_wit
         assert joint_move._carried(carried, T)[:, 2].min() >= floor - joint_move.CLEARANCE
         twist = joint_move._jacobian(arm, qt) @ dqt
         assert np.linalg.norm(twist[:3]) <= fast[0][0] and np.linalg.norm(twist[3:]) <= fast[0][1]
+
+
+def _unslowed(arm, q, start, goal):
+    """The SSD's turn on the joints' path at their own limits: its duration, and how far its
+    tool point passes the cell's free-space speeds (the larger ratio, translation or turn)."""
+    q0 = joint_move._settle_on(arm, start, q)
+    q1 = joint_move.line_end(arm, start, goal, q0)
+    velocity = np.array(fr3.JOINT_SPEED_LIMITS) * joint_move.SPEED_SHARE
+    acceleration = np.full(7, joint_move.ACCELERATION * joint_move.SPEED_SHARE)
+    duration, profiles = joint_move._profiles(
+        q0, q1, velocity, acceleration, np.full(7, joint_move.JERK)
+    )
+    return duration, profiles
+
+
+def _speed_ratio(arm, profiles, duration, limits):
+    ratio = 0.0
+    for t in np.linspace(0.0, duration, 400):
+        qt, dqt = joint_move._at(profiles, t)
+        twist = joint_move._jacobian(arm, qt) @ dqt
+        ratio = max(
+            ratio, np.linalg.norm(twist[:3]) / limits[0], np.linalg.norm(twist[3:]) / limits[1]
+        )
+    return ratio
+
+
+def test_a_joint_path_too_quick_for_the_tool_point_is_slowed_in_its_speeds_alone(ssd_cell):
+    arm, q, start, goal, carried = _ssd_turn(ssd_cell)
+    limits = ssd_cell.controller.limits(free_space=True)[0]
+    box = ssd_cell.safety.workspace
+    workspace = (np.array(box.low), np.array(box.high))
+    duration, profiles = _unslowed(arm, q, start, goal)
+    ratio = _speed_ratio(arm, profiles, duration, limits)
+    assert ratio > 1.3  # at the joints' own limits the hand would turn at over 2.6 rad/s
+    plan = joint_move.plan_joint_move(arm, q, start, goal, limits, workspace, carried, 0.02)
+    assert _speed_ratio(arm, plan.profiles, plan.duration, limits) <= 1.0 + 1e-6
+    # its joints still accelerate at their limits: 1.5 s against 1.8 s slowed in time
+    share = joint_move.SPEED_SHARE
+    assert np.abs(plan.profiles[:, :, 2]).max() >= 0.95 * joint_move.ACCELERATION * share
+    assert plan.duration < 0.85 * ratio * duration
+
+
+def test_a_joint_path_whose_speeds_alone_cannot_be_slowed_enough_is_slowed_in_time(
+    ssd_cell, monkeypatch
+):
+    arm, q, start, goal, carried = _ssd_turn(ssd_cell)
+    limits = ssd_cell.controller.limits(free_space=True)[0]
+    box = ssd_cell.safety.workspace
+    duration, profiles = _unslowed(arm, q, start, goal)
+    ratio = _speed_ratio(arm, profiles, duration, limits)
+    monkeypatch.setattr(joint_move, "RETIMES", 0)  # no speeds-alone retime tried
+    plan = joint_move.plan_joint_move(
+        arm, q, start, goal, limits, (np.array(box.low), np.array(box.high)), carried, 0.02
+    )
+    assert _speed_ratio(arm, plan.profiles, plan.duration, limits) <= 1.0 + 1e-6
+    assert plan.duration == pytest.approx(1.02 * ratio * duration, rel=0.02)
 
 
 def test_a_joint_path_that_would_leave_the_workspace_is_not_taken(ssd_cell):
@@ -248,7 +304,7 @@ def test_a_joint_space_move_is_given_its_acceleration_and_comes_to_rest_sooner(s
                 robot, approach, free_space=True, speed=speed if line else None
             )
     (joint, joint_far, _), (plain, plain_far, _) = settled[False], settled[True]
-    assert joint < 0.5 * plain  # measured: 0.085 s against 0.29 s
+    assert joint < 0.6 * plain  # measured: 0.17 s against 0.31 s
     assert joint_far < plain_far
 
 
@@ -309,7 +365,8 @@ def test_a_joint_space_move_ends_where_the_arm_itself_would_on_the_line(ssd_cell
     teach = load_teach(ssd_cell)
     approach = teach.T_detailed @ pose_matrix((0.0, 0.0, -0.04))
     with taught_robot(ssd_cell, teach.robot_seed) as robot:
-        _settle_after(robot, teach.T_global, free_space=True)
+        line = ssd_cell.controller.free_space.max_velocity[0]  # given a speed: the line
+        _settle_after(robot, teach.T_global, free_space=True, speed=line)
         q0, T0 = robot._loop.q.copy(), robot._loop.T_sp.copy()
         predicted = joint_move.line_end(robot._kinematics(), T0, approach, q0)
         robot.move_to(approach, 0.3, free_space=True)  # given a speed: the line

@@ -24,6 +24,7 @@ from skills.nodes import (
     SpiralSearch,
     TeachCapture,
 )
+from skills.nodes.pbvs_rough_locate import TOLERANCE
 from skills.nodes.poses import taught_pose
 from skills.rl.actions import NAMES
 from skills.rl.encoding import index
@@ -35,7 +36,9 @@ from skills.transforms import inverse, pose_matrix, rotvec
 from skills.vision.frames import RGBDFrame
 
 POSE_ATOL = 0.002  # [m] a move's end against its goal (the arm's friction leaves ~0.3-1 mm)
-PBVS_ATOL = 0.001  # [m] rough locate: EE against where the taught view is on the moved board
+# [m] rough locate: EE against where the taught view is on the moved board: the servo's stop
+# and the global view's largest error (1.34 mm, docs/vision.md)
+PBVS_ATOL = TOLERANCE + 0.0015
 PBVS_ANGLE_ATOL = 0.5  # [deg]
 TRANSFORM_ATOL = 0.002  # [m] recorded-transform move against the detailed view on the board
 RETREAT_ATOL = 0.001  # [m]
@@ -148,6 +151,31 @@ def test_pbvs_converges_to_the_taught_view(ram_cell, ram_model, ram_teach, dx, d
     # The correction maps the taught board onto the real one.
     expected = board @ inverse(ram_cell.board.pose.matrix())
     assert np.linalg.norm(correction[:3, 3] - expected[:3, 3]) < 2 * PBVS_ATOL + 0.003
+
+
+@pytest.mark.sim
+@pytest.mark.parametrize("dx, dy, yaw", [(0.03, 0.0, 10.0), (-0.04, 0.03, -12.0)])
+def test_the_rough_locate_stops_where_a_further_step_would_not_better_its_correction(
+    ram_cell, ram_model, ram_teach, dx, dy, yaw
+):
+    """Stopped within 3 mm (the default) or servoed on to 0.3 mm, the correction puts the
+    slot's seat as well: the global view's estimate is as good within a few mm of it."""
+    board = moved_board(ram_cell, dx, dy, yaw)
+    expected = board @ inverse(ram_cell.board.pose.matrix()) @ ram_teach.T_seated
+    steps, errors = {}, {}
+    for tolerance in (None, 0.0003):
+        with robot_for(ram_cell, ram_teach, 2, board=board, model=ram_model) as robot:
+            robot.reset_to_pose(ram_teach.T_global)
+            ports = {} if tolerance is None else {"tolerance": tolerance}
+            node = make(PBVSRoughLocate, correction="{correction}", **ports)
+            setup = {"cell": ram_cell, "rng": np.random.default_rng(0), "teach": ram_teach}
+            assert run(node, robot, **setup) is Status.SUCCESS, node.feedback_message
+            seat = py_trees.blackboard.Blackboard.get("/correction") @ ram_teach.T_seated
+        steps[tolerance] = node._steps
+        errors[tolerance] = float(np.linalg.norm(seat[:3, 3] - expected[:3, 3]))
+    assert steps[None] < steps[0.0003]
+    assert errors[None] < 0.0015  # the global view's largest error: 1.34 mm (docs/vision.md)
+    assert errors[None] < errors[0.0003] + 0.0005
 
 
 @pytest.mark.sim

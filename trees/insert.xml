@@ -32,7 +32,7 @@
     </Action>
     <Action ID="PBVSRoughLocate">
       <input_port name="gain" type="double" default="1.0">lambda: share of the error corrected per step</input_port>
-      <input_port name="tolerance" type="double" default="0.001">translation error to stop at [m]</input_port>
+      <input_port name="tolerance" type="double" default="0.003">translation error to stop at [m]</input_port>
       <input_port name="angle_tolerance" type="double" default="0.5">rotation error to stop at [deg]</input_port>
       <input_port name="max_steps" type="int" default="15">steps before giving up</input_port>
       <input_port name="timeout" type="double" default="60.0">robot-time limit [s]</input_port>

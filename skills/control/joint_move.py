@@ -3,8 +3,8 @@ arriving together, the tool point following the path the joints make.
 
 A straight line that turns the hand far asks one joint for much more than the others (the
 SSD's 75 deg turn from the global view to its tilted socket: the elbow, joint 4, then sets
-the pace of the whole line at 2.3 s). In joint space each joint runs at its own limits: the
-same move takes 1.8 s (the hand's turn then held to the cell's free-space rotation speed).
+the pace of the whole line at 2.4 s). In joint space each joint runs at its own limits: the
+same move takes 1.5 s (the hand's turn then held to the cell's free-space rotation speed).
 The path is no longer a line, so a joint-space move is planned
 only where nothing is near (``free_space``) and taken only when its path stays inside the
 cell's workspace and what the hand carries never comes lower than on the line; otherwise the
@@ -41,10 +41,15 @@ FOLLOW_STEP = 0.005  # [m, rad] the line is followed to its end in steps of abou
 # over the slot that the approach pose keeps clear (docs/skill.md); at the start a joint path
 # turning the hand dips 2-3 mm before it rises
 CLEARANCE = 0.005
-RETIMES = 3  # slower plans tried where the tool point would pass its free-space speeds
+# Where the tool point would pass its free-space speeds, the joints' speed limits are lowered
+# (their accelerations kept: only the cruise is too quick) at most this many times; then the
+# first plan is slowed in time as a whole, which keeps within the speeds for sure. On the
+# SSD's turn, which at the joints' limits swings the hand at 2.9 rad/s: 1.49 s, against 1.82 s
+# slowed in time.
+RETIMES = 3
 # A line under the plain impedance arrives lagging its set-point and rings before the hand is
-# still; on the joints' path, fed forward, the arm rests sooner: on the SSD's turn 0.085 s
-# after the set-point's arrival against the line's 0.29 s (tests/test_cycle.py), after a
+# still; on the joints' path, fed forward, the arm rests sooner: on the SSD's turn 0.17 s
+# after the set-point's arrival against the line's 0.31 s (tests/test_cycle.py), after a
 # rough locate's 50 mm step the line's 0.46 s. So the joints' path is taken where it arrives
 # no more than this later than the line: the hand is still sooner all the same.
 REST_ADVANTAGE = 0.2  # [s]
@@ -186,7 +191,8 @@ def plan_joint_move(
     floor = _line_floor(T_start, T_goal, carried_ee) - CLEARANCE
     box_low, box_high = (np.asarray(v, float) for v in workspace)
     lin_v, ang_v = max_speed
-    for _ in range(RETIMES + 1):
+    first = None
+    for attempt in range(RETIMES + 2):
         duration, profiles = _profiles(q0, q1, velocity, acceleration, jerk)
         ratio = 1.0
         for t in np.linspace(0.0, duration, max(2, int(np.ceil(duration / SAMPLE_PERIOD)) + 1)):
@@ -202,8 +208,14 @@ def plan_joint_move(
             ratio = max(ratio, np.linalg.norm(twist[:3]) / lin_v, np.linalg.norm(twist[3:]) / ang_v)
         if ratio <= 1.0:
             return JointTrajectory(q0, q1, duration, profiles)
-        r = ratio * 1.02  # time scaled by r: speeds / r, accelerations / r^2, jerks / r^3
-        velocity, acceleration, jerk = velocity / r, acceleration / r**2, jerk / r**3
+        if first is None:
+            first = (ratio, velocity, acceleration, jerk)
+        if attempt < RETIMES:  # the joints' speeds lowered, their accelerations kept
+            velocity = velocity / (ratio * 1.02)
+        elif attempt == RETIMES:  # the first plan slowed in time by its ratio: within for sure
+            r, velocity, acceleration, jerk = first
+            r *= 1.02  # time scaled by r: speeds / r, accelerations / r^2, jerks / r^3
+            velocity, acceleration, jerk = velocity / r, acceleration / r**2, jerk / r**3
     return None
 
 

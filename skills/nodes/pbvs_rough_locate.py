@@ -22,6 +22,17 @@ def servo_step(E: np.ndarray, gain: float) -> np.ndarray:
     return gain * np.concatenate([back[:3, 3], rotvec(back[:3, :3])])
 
 
+# [m] the servo stops once the view is this close to the taught one. The correction it gives
+# is the view's own estimate of where the taught view lies (the measured pose less the residual
+# error), and within 2 cm and 5 deg of the taught view the global view's estimate is as good
+# as it gets (docs/vision.md: 0.46 mm median, 1.34 mm at most): a step to take the residual
+# under that would move the hand without making the correction better. 3 mm: over twice the
+# largest error, so a frame the servo stops on is never one the estimate could not tell apart;
+# and no more, for from further out (a moved board's first view is up to 7 cm off) the estimate
+# errs by more (the SSD's view 46 mm and 2.7 deg off was left 1.8 mm off by its step).
+TOLERANCE = 0.003
+
+
 class PBVSRoughLocate(SkillNode):
     """Match the global image to the taught one and move until the view is the taught view.
 
@@ -40,7 +51,7 @@ class PBVSRoughLocate(SkillNode):
     }
     INPUT_PORTS = {
         "gain": number("lambda: share of the error corrected per step", 1.0),
-        "tolerance": number("translation error to stop at [m]", 0.001),
+        "tolerance": number("translation error to stop at [m]", TOLERANCE),
         "angle_tolerance": number("rotation error to stop at [deg]", 0.5),
         "max_steps": integer("steps before giving up", 15),
         "timeout": number("robot-time limit [s]", 60.0),
