@@ -15,6 +15,7 @@ import pytest
 
 from skills.control import fr3
 from skills.robot.interface import MotionStatus, Robot
+from skills.transforms import pose_matrix
 
 pytest.importorskip("pylibfranka")
 pytestmark = pytest.mark.franky
@@ -64,6 +65,15 @@ def test_holds_moves_and_presses_on_travel(franky, ram_cell):
         assert free.reason == "travel"
         assert free.travel >= 0.006
         assert free.duration < 0.7 * plain.duration  # measured: 1.17 s against 2.15 s
+        # a slow move that touches nothing keeps the cell's accelerations (a free step)
+        took = {}
+        for brisk in (False, True):
+            goal = robot.state().pose_ee_in_base @ pose_matrix((0.0, 0.0, -0.0023))  # back up
+            robot.move_to(goal, 0.02, brisk=brisk)
+            result = _wait(robot)
+            assert result.reason == "reached"
+            took[brisk] = result.duration
+        assert took[True] < 0.6 * took[False]  # planned: 0.23 s against 0.45 s
         assert not robot.fault
         timing = robot.timing()
         assert timing["window"] == timing["ticks"] > 1500  # every tick of the session timed

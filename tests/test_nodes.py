@@ -634,10 +634,31 @@ def test_the_fine_insert_presses_at_a_steps_speed_to_a_mm_short_of_the_opening(r
 
 
 class _StepRobot(_StillRobot):
-    """A still robot that also takes (and forgets) the fine insert's step moves."""
+    """A still robot that also takes the fine insert's step moves (and records how)."""
 
-    def move_to(self, pose, speed, contact_speed=None):
+    def move_to(self, pose, speed, contact_speed=0.0, brisk=False):
         self.moves = getattr(self, "moves", 0) + 1
+        self.how = (contact_speed, brisk)
+
+
+@pytest.mark.parametrize(
+    ("above", "brisk"), [(0.0045, True), (0.0025, False), (0.0, False), (-0.002, False)]
+)
+def test_a_fine_insert_step_that_ends_clear_of_the_opening_is_brisk_and_unbraked(
+    ram_cell, above, brisk
+):
+    """The step (+z, 1.5 mm by the camera here) is brisk without the contact brake only
+    where it ends FREE_MARGIN short of the opening by the seat estimate."""
+    from skills.nodes.residual_rl_fine_insert import CONTACT_SPEED
+
+    seat = ram_cell.board.pose.matrix() @ ram_cell.seated_in_board()
+    pose = seat @ pose_matrix((0.0, 0.0, -(ram_cell.slot.depth + above)))
+    node = _fine_insert_at_seat(ram_cell, hand_made_table(ram_cell))
+    node.robot = _StepRobot(pose, np.zeros(6))
+    node._visual_error = lambda: np.array([0.0, 0.0, -0.005, 0.0, 0.0, 0.0])  # 1.5 mm at k_p
+    node._state = (0, 0, 0, 0, 0, 0)  # free: the table answers +z
+    node._sense_and_move()
+    assert node.robot.how == ((0.0, True) if brisk else (CONTACT_SPEED, False))
 
 
 def _fine_insert_at_seat(cell, policy):

@@ -66,6 +66,28 @@ def test_one_cm_step_settles_without_overshoot(ram_robot):
 
 
 @pytest.mark.sim
+def test_a_brisk_slow_move_keeps_the_cells_accelerations_and_arrives_as_the_gentle_one(
+    ram_robot,
+):
+    """A fine insert's free step, 2.3 mm down at 20 mm/s: brisk, its set-point arrives in
+    half the time of the gentle move (its accelerations scaled with its speed), and the arm is
+    as close to the goal 0.1 s after it."""
+    ends = {}
+    for brisk in (False, True):
+        start = ram_robot.state().pose_ee_in_base.copy()
+        goal = start @ pose_matrix((0.0, 0.0, 0.0023))
+        ram_robot.move_to(goal, 0.02, brisk=brisk)
+        took = ram_robot._loop.command[servo.Slot.DURATION]
+        while ram_robot.motion().status.name == "RUNNING":
+            ram_robot.advance(0.001)
+        ram_robot.advance(0.1)
+        ends[brisk] = (took, np.linalg.norm(ram_robot.state().pose_ee_in_base[:3, 3] - goal[:3, 3]))
+    (gentle, gentle_off), (brisk, brisk_off) = ends[False], ends[True]
+    assert brisk < 0.6 * gentle  # measured: 0.23 s against 0.45 s
+    assert brisk_off < STEP_FINAL_ATOL and brisk_off < gentle_off + 0.0002
+
+
+@pytest.mark.sim
 def test_relative_move_is_in_the_ee_frame(ram_robot):
     start = ram_robot.state().pose_ee_in_base.copy()
     ram_robot.move_relative(np.array([0.0, 0.0, 0.01, 0.0, 0.0, 0.0]))

@@ -269,7 +269,14 @@ class ResidualRLFineInsert(SkillNode):
         norm = np.linalg.norm(u[:3])
         if norm > MAX_STEP:
             u[:3] *= MAX_STEP / norm
-        self.robot.move_to(self._next_setpoint(u), STEP_SPEED, contact_speed=CONTACT_SPEED)
+        # A step that ends FREE_MARGIN short of the opening (by the camera's estimate of the
+        # seat) touches nothing on its way: it is brisk, and needs no brake.
+        free = self._depth() + max(float(u[2]), 0.0) <= -FREE_MARGIN
+        goal = self._next_setpoint(u)
+        if free:
+            self.robot.move_to(goal, STEP_SPEED, brisk=True)
+        else:
+            self.robot.move_to(goal, STEP_SPEED, contact_speed=CONTACT_SPEED)
         self._phase = Phase.MOVE
         self._steps += 1
         self.step_records.append(

@@ -143,6 +143,7 @@ class ImpedanceCommands:
         start=None,
         contact_speed: float = 0.0,
         free_space: bool = False,
+        brisk: bool = False,
     ) -> None:
         """Move the set-point to a pose along a jerk-limited straight line, or through free
         space in joint space.
@@ -164,6 +165,9 @@ class ImpedanceCommands:
                 the next command; past it a stiff damper brakes it. A move in contact uses it:
                 a part pushed against a surface that slips past it then moves on gently, and
                 does not strike what it meets next.
+            brisk: with a slower ``speed``, keep the cell's accelerations and jerks (only the
+                speed is lowered): a short move the caller knows touches nothing. Gentle (the
+                default), a fine insert's 2.3 mm step at 20 mm/s takes 0.45 s; brisk, 0.23 s.
 
         The trajectory is planned outside the guard: a loop in another process keeps running
         meanwhile, and only the copy into its state is guarded.
@@ -190,7 +194,9 @@ class ImpedanceCommands:
         if start is None:
             with self._guard():
                 start = s.T_sp.copy()
-        acc, jerk = np.array(acc) * scale, np.array(jerk) * scale
+        acc, jerk = np.array(acc, float), np.array(jerk, float)
+        if not brisk:  # a slow move is gentle too
+            acc, jerk = acc * scale, jerk * scale
         velocity = (lin * scale, ang * scale)
         # a move at the cell's free-space limits (no slower speed asked): the joints' own path
         # is planned too

@@ -92,11 +92,13 @@ class Robot(Protocol):
         speed: float | None = None,
         contact_speed: float = 0.0,
         free_space: bool = False,
+        brisk: bool = False,
     ) -> None:
         """Move the set-point to a pose along a jerk-limited line, at most ``speed`` [m/s];
         with ``contact_speed`` [m/s] the tool point is braked past that speed (a move in
         contact), until the next command; ``free_space`` plans it with the cell's free-space
-        limits (nothing near, the camera not capturing)."""
+        limits (nothing near, the camera not capturing); ``brisk`` lowers only the speed to
+        ``speed``, not the accelerations (a short move the caller knows touches nothing)."""
         ...
 
     def move_relative(self, delta_ee: np.ndarray, speed: float | None = None) -> None:
