@@ -104,18 +104,15 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.mark.sim
-def test_parts_that_slip_into_the_opening_stay_under_the_force_limit(ram_cell):
-    """Trials that pass the limit without the brakes (docs/results.md), on the shipped table
-    and edge: without the contact brake, 34 of the ablation's 200 full-method trials pass
-    60 N, these three most among those seated (139, 26, 133: 67.5-68.4 N), the part pushed by
-    a step's set-point ahead of it slipping off a wall top; in the spiral its part, held by
-    friction, slides along the slot into its end (70 N without the spiral's brake)."""
+def test_a_part_that_slips_into_the_opening_stays_under_the_force_limit(ram_cell):
+    """The trial that passes the limit without the contact brake, on the shipped table: of the
+    ablation's 200 full-method trials (seed 0), with the brake taken out, one passes 60 N,
+    trial 13 (66.6 N, seated); braked it peaks at 48.6 N. (On the code before 2026-12-24,
+    third, three others did and a spiral's part slid into the slot's end at 70 N unbraked;
+    with the brisk free steps and the new arrival none of the comparison's spiral rows passes
+    45 N unbraked. The spiral's brake is tested on the arm: tests/test_robot_mujoco.py.)"""
     ablation = studies._Worker(str(ROOT / "cells" / "ram.yaml"), None, "ablation", 0)
-    for trial in (139, 26, 133):
-        assert ablation.run(("full", "-", trial)).max_force_n < ram_cell.safety.max_force
-    comparison = studies._Worker(str(ROOT / "cells" / "ram.yaml"), None, "comparison", 0)
-    spiral = comparison.run(("teach_spiral", "fixed", 19))
-    assert spiral.success and spiral.max_force_n < ram_cell.safety.max_force
+    assert ablation.run(("full", "-", 13)).max_force_n < ram_cell.safety.max_force
 
 
 def _study_argv(out, *more):
