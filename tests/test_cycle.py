@@ -185,17 +185,13 @@ def test_a_free_space_turn_takes_the_joints_own_path_where_it_is_quicker_and_wit
         assert np.linalg.norm(twist[:3]) <= fast[0][0] and np.linalg.norm(twist[3:]) <= fast[0][1]
 
 
-def _unslowed(arm, q, start, goal):
-    """The SSD's turn on the joints' path at their own limits: its duration, and how far its
-    tool point passes the cell's free-space speeds (the larger ratio, translation or turn)."""
-    q0 = joint_move._settle_on(arm, start, q)
-    q1 = joint_move.line_end(arm, start, goal, q0)
-    velocity = np.array(fr3.JOINT_SPEED_LIMITS) * joint_move.SPEED_SHARE
-    acceleration = np.full(7, joint_move.ACCELERATION * joint_move.SPEED_SHARE)
-    duration, profiles = joint_move._profiles(
-        q0, q1, velocity, acceleration, np.full(7, joint_move.JERK)
+def _unslowed(arm, q, start, goal, carried):
+    """The SSD's turn on the joints' path at their own limits (the planner given no speed limit
+    for the tool point): its duration and profiles."""
+    plan = joint_move.plan_joint_move(
+        arm, q, start, goal, (np.inf, np.inf), (np.full(3, -2.0), np.full(3, 2.0)), carried, 0.02
     )
-    return duration, profiles
+    return plan.duration, plan.profiles
 
 
 def _speed_ratio(arm, profiles, duration, limits):
@@ -214,7 +210,7 @@ def test_a_joint_path_too_quick_for_the_tool_point_is_slowed_in_its_speeds_alone
     limits = ssd_cell.controller.limits(free_space=True)[0]
     box = ssd_cell.safety.workspace
     workspace = (np.array(box.low), np.array(box.high))
-    duration, profiles = _unslowed(arm, q, start, goal)
+    duration, profiles = _unslowed(arm, q, start, goal, carried)
     ratio = _speed_ratio(arm, profiles, duration, limits)
     assert ratio > 1.3  # at the joints' own limits the hand would turn at over 2.6 rad/s
     plan = joint_move.plan_joint_move(arm, q, start, goal, limits, workspace, carried, 0.02)
@@ -231,7 +227,7 @@ def test_a_joint_path_whose_speeds_alone_cannot_be_slowed_enough_is_slowed_in_ti
     arm, q, start, goal, carried = _ssd_turn(ssd_cell)
     limits = ssd_cell.controller.limits(free_space=True)[0]
     box = ssd_cell.safety.workspace
-    duration, profiles = _unslowed(arm, q, start, goal)
+    duration, profiles = _unslowed(arm, q, start, goal, carried)
     ratio = _speed_ratio(arm, profiles, duration, limits)
     monkeypatch.setattr(joint_move, "RETIMES", 0)  # no speeds-alone retime tried
     plan = joint_move.plan_joint_move(
