@@ -1,7 +1,7 @@
 """franky-sim, the libfranka network protocol served by a simulated FR3, as a process of its own.
 
 It serves on fixed ports (1337, 1338), so a free endpoint is a free loopback address. It is
-ready once it prints ``Connect to the server using``; it is stopped by its PID (SIGINT, then
+ready once it prints ``Connect to the server using``; it is stopped by its PID (SIGTERM, then
 SIGKILL). A client in the server's own Python process would dead-lock on the interpreter lock,
 and a probe that connects counts as its one client, so neither is done.
 """
@@ -97,9 +97,10 @@ class FrankySim:
             self.process.wait(5.0)
 
     def stop(self) -> None:
-        """Stop the server: SIGINT, then SIGKILL if it has not ended within 5 s."""
+        """Stop the server: SIGTERM, then SIGKILL if it has not ended within 5 s. (A simulator
+        needs no clean shutdown; on SIGINT, its Ctrl+C, it often ended only at the 5 s.)"""
         if self.process.poll() is None:
-            os.kill(self.process.pid, signal.SIGINT)
+            os.kill(self.process.pid, signal.SIGTERM)
             try:
                 self.process.wait(5.0)
             except subprocess.TimeoutExpired:
