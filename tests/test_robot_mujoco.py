@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -568,13 +569,55 @@ def test_one_render_pass_gives_the_renderers_two_passes_bit_for_bit(name, reques
             assert (depth > 0).mean() > 0.5
 
 
-def _two_passes(camera):
+def _two_passes(camera, scene_option=None):
     """The colour and the depth image as ``mujoco.Renderer`` gives them, a pass each."""
     r = camera._renderer
-    r.update_scene(camera.data, camera=camera.cam_id)
+    option = camera._seen if scene_option is None else scene_option
+    r.update_scene(camera.data, camera=camera.cam_id, scene_option=option)
     rgb = r.render().copy()
     r.enable_depth_rendering()
-    r.update_scene(camera.data, camera=camera.cam_id)
+    r.update_scene(camera.data, camera=camera.cam_id, scene_option=option)
     depth = r.render().astype(np.float32)
     r.disable_depth_rendering()
     return rgb, depth
+
+
+@pytest.mark.sim
+def test_the_camera_never_sees_the_sites_markers(ram_cell):
+    """The part edge's site sits on the card's edge in the detailed view: a grey dot a real
+    camera would not see. The camera's frame is the scene with every site transparent."""
+    from skills.robot.mujoco import taught_robot
+    from skills.teach_data import load_teach
+
+    teach = load_teach(ram_cell)
+    with taught_robot(ram_cell, teach.robot_seed) as robot:
+        robot.reset_to_pose(teach.T_detailed)
+        rgb, _ = robot.camera._render()
+        marked, _ = _two_passes(robot.camera, mujoco.MjvOption())  # sites drawn, as by default
+        robot.model.site_rgba[:, 3] = 0.0
+        unmarked, _ = _two_passes(robot.camera, mujoco.MjvOption())
+    assert np.any(marked != unmarked)  # the view has a marker in it
+    assert np.array_equal(rgb, unmarked)
+
+
+@pytest.mark.sim
+def test_the_depth_noise_is_the_d435is_on_every_pixel_it_can_decide(ram_cell, ram_model):
+    from skills.sim.camera import depth_sigma
+
+    robot = MujocoRobot(ram_cell, np.random.default_rng(3), model=ram_model)
+    cam, err = ram_cell.camera, ram_cell.uncertainty.camera
+    lo, hi = cam.depth_min, cam.depth_max
+    # Rows of one true depth each: far inside the range, on its two ends, and well outside.
+    rows = np.array([0.12, 0.3, lo, hi, 0.5 * lo, 2.0 * hi], np.float32)
+    depth = np.repeat(rows[:, None], 20000, axis=1)
+    noisy = robot.camera._noisy(depth)
+    for z, row in zip(rows[:2], noisy[:2]):
+        kept = row[row > 0]
+        assert abs(len(kept) / row.size - (1 - err.depth_dropout)) < 0.003
+        sigma = depth_sigma(np.float32(z), cam.fx, err.depth_baseline, err.depth_subpixel)
+        assert np.std(kept - z) == pytest.approx(sigma, rel=0.03)
+        assert abs(np.mean(kept - z)) < 4 * sigma / np.sqrt(len(kept))
+    for row in noisy[2:4]:  # on an end of the range the noise decides: about half come out
+        assert 0.45 < np.mean(row > 0) < 0.55
+    assert not np.any(noisy[4:])  # far outside the range: no depth, whatever the noise
+    assert np.all((noisy == 0) | ((noisy >= lo) & (noisy <= hi)))

@@ -13,6 +13,11 @@ from skills.sim.uncertainty import Realisation
 from skills.vision.frames import RGBDFrame
 
 FAULT_SEED = 20261215  # the injected faults' own random stream
+# Depth noise is drawn only for the pixels it can decide: those whose true depth lies within
+# this many standard deviations of the camera's range. A normal draw beyond 12 sigma has a
+# chance of 4e-33, so no pixel further out would ever come out valid (the part in the hand,
+# inside the minimum range, is a third of a detailed frame and needs no draw).
+NOISE_REACH = 12.0
 
 
 def depth_sigma(z: np.ndarray, focal_px: float, baseline: float, subpixel: float) -> np.ndarray:
@@ -61,6 +66,10 @@ class SimCamera:
         fy = cell.camera.fy * hidden.focal_scale
         model.cam_fovy[self.cam_id] = np.degrees(2 * np.arctan(cell.camera.height / (2 * fy)))
         self._renderer: mujoco.Renderer | None = None
+        # What the camera sees: the model's visible geoms, never its sites (the tool point's,
+        # the part edge's, the slot's markers, which no real camera would see).
+        self._seen = mujoco.MjvOption()
+        self._seen.sitegroup[:] = 0
 
     def _render(self) -> tuple[np.ndarray, np.ndarray]:
         """Render the colour and the depth image in one pass and read both back at once.
@@ -74,7 +83,7 @@ class SimCamera:
                 self.model, self.cell.camera.height, self.cell.camera.width
             )
         r = self._renderer
-        r.update_scene(self.data, camera=self.cam_id)
+        r.update_scene(self.data, camera=self.cam_id, scene_option=self._seen)
         rgb = np.empty((r.height, r.width, 3), np.uint8)
         z = np.empty((r.height, r.width), np.float32)
         mujoco.mjr_render(r._rect, r.scene, r._mjr_context)
@@ -101,14 +110,25 @@ class SimCamera:
                 cam = self.cell.camera
                 box = slot_box(self.model, self.data, self.cam_id, self.cell, cam.width, cam.height)
             rgb, depth = apply_faults(rgb, depth, faults, self._fault_rng, box)
+        depth = self._noisy(depth)
+        return RGBDFrame(rgb, depth, self.K.copy(), self.T_cam_ee.copy(), pose_ee_in_base, time)
+
+    def _noisy(self, depth: np.ndarray) -> np.ndarray:
+        """Return the depth image as the camera measures it: the stereo noise on each pixel
+        (independent, ``depth_sigma``), the cell's share of pixels dropped, and 0 outside the
+        camera's range [depth_min, depth_max] (what the D435i reports as no depth)."""
         cam, err = self.cell.camera, self.cell.uncertainty.camera
         sigma = depth_sigma(depth, cam.fx, err.depth_baseline, err.depth_subpixel)
-        depth = depth + self.rng.standard_normal(depth.shape, dtype=np.float32) * sigma
-        invalid = (depth < cam.depth_min) | (depth > cam.depth_max)
+        reach = NOISE_REACH * sigma
+        near = np.flatnonzero((depth + reach >= cam.depth_min) & (depth - reach <= cam.depth_max))
+        z = depth.ravel()[near]
+        z += self.rng.standard_normal(len(near), dtype=np.float32) * sigma.ravel()[near]
+        valid = (z >= cam.depth_min) & (z <= cam.depth_max)
         if err.depth_dropout > 0:
-            invalid |= self.rng.random(depth.shape, dtype=np.float32) < err.depth_dropout
-        depth[invalid] = 0.0
-        return RGBDFrame(rgb, depth, self.K.copy(), self.T_cam_ee.copy(), pose_ee_in_base, time)
+            valid &= self.rng.random(len(near), dtype=np.float32) >= err.depth_dropout
+        out = np.zeros(depth.shape, np.float32)
+        out.ravel()[near[valid]] = z[valid]
+        return out
 
     def close(self) -> None:
         """Free the GL context."""

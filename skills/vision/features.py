@@ -66,16 +66,15 @@ def match(query: Features, train: Features, ratio: float = RATIO) -> np.ndarray:
     """
     if len(query.points) == 0 or len(train.points) < 2:
         return np.zeros((0, 2), dtype=np.intp)
-    matcher = cv2.BFMatcher(cv2.NORM_HAMMING)
-    knn = matcher.knnMatch(query.descriptors, train.descriptors, k=2)
-    rows = [
-        (m.queryIdx, m.trainIdx, m.distance)
-        for m, second in (pair for pair in knn if len(pair) == 2)
-        if m.distance < ratio * second.distance
-    ]
-    if not rows:
+    # The two nearest train features of each query feature, as arrays: the same search as
+    # knnMatch's, without its DMatch objects (unpacking them cost a third as much again).
+    distance, nearest = cv2.batchDistance(
+        query.descriptors, train.descriptors, cv2.CV_32S, normType=cv2.NORM_HAMMING, K=2
+    )
+    kept = np.flatnonzero(distance[:, 0] < ratio * distance[:, 1])
+    if not len(kept):
         return np.zeros((0, 2), dtype=np.intp)
-    table = np.array(rows)
+    table = np.stack([kept, nearest[kept, 0], distance[kept, 0]], axis=1).astype(np.float64)
     # Closest first, then the first occurrence of each train index is the one kept.
     table = table[np.argsort(table[:, 2], kind="stable")]
     _, first = np.unique(table[:, 1], return_index=True)
