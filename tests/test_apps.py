@@ -3,6 +3,8 @@ worker pool and the ``skills`` command."""
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
@@ -106,6 +108,21 @@ def _add(x):
 def test_the_worker_pool_sets_each_worker_up_once_and_keeps_job_order(workers):
     with WorkerPool(workers, _init, (100,)) as pool:
         assert list(pool.imap(_add, range(7))) == [100, 101, 102, 103, 104, 105, 106]
+
+
+def _threads(name):
+    return os.environ.get(name)
+
+
+def test_the_pools_workers_run_their_libraries_single_threaded_and_leave_ours_as_it_was(
+    monkeypatch,
+):
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    monkeypatch.setenv("OMP_NUM_THREADS", "3")  # set by the user: left as it is
+    with WorkerPool(2, _init, (0,)) as pool:
+        names = ["OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"]
+        assert list(pool.imap(_threads, names)) == ["1", "3"]
+    assert "OPENBLAS_NUM_THREADS" not in os.environ and os.environ["OMP_NUM_THREADS"] == "3"
 
 
 def test_the_skills_command_lists_its_commands_and_refuses_an_unknown_one(capsys):

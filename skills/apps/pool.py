@@ -14,6 +14,12 @@ from collections.abc import Callable, Iterable, Iterator
 
 from skills.errors import SkillsError
 
+# A pool runs one worker per core, each on one thread: OpenBLAS's own threads, which one
+# product of the RANSAC's (768 x 3 by 3 x N) is big enough to start, spun beside the other
+# worker's, and two workers ran their trials 1.8x slower than one (1.05x single-threaded;
+# measured on this 2-core machine). A variable the user set is left as it is.
+SINGLE_THREADED = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
 
 class WorkerPool:
     """``workers`` processes, each set up once by ``initializer(*initargs)``.
@@ -31,7 +37,13 @@ class WorkerPool:
             self._initializer(*self._initargs)
         else:
             ctx = multiprocessing.get_context("spawn")  # no fork of a process with threads
-            self._pool = ctx.Pool(self.workers, self._initializer, self._initargs)
+            self._env = single_threaded()  # the workers' libraries read it as they load
+            self._env.__enter__()
+            try:
+                self._pool = ctx.Pool(self.workers, self._initializer, self._initargs)
+            except BaseException:
+                self._env.__exit__(None, None, None)
+                raise
         return self
 
     def imap(self, function: Callable, jobs: Iterable) -> Iterator:
@@ -44,6 +56,7 @@ class WorkerPool:
         if self._pool is not None:
             self._pool.__exit__(*exc)
             self._pool = None
+            self._env.__exit__(*exc)
 
 
 class RayPool:
@@ -101,6 +114,7 @@ def ray_cluster(address: str | None = None):
     started = False
     if not ray.is_initialized():
         env = {"MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}  # every node renders headless
+        env.update({k: os.environ.get(k, v) for k, v in SINGLE_THREADED.items()})
         try:
             ray.init(
                 address=address,
@@ -116,6 +130,19 @@ def ray_cluster(address: str | None = None):
     finally:
         if started:
             ray.shutdown()
+
+
+@contextlib.contextmanager
+def single_threaded():
+    """Set ``SINGLE_THREADED``'s variables not set already while the block runs (the
+    processes it starts inherit them), then put the environment back."""
+    added = {k: v for k, v in SINGLE_THREADED.items() if k not in os.environ}
+    os.environ.update(added)
+    try:
+        yield
+    finally:
+        for k in added:
+            os.environ.pop(k, None)
 
 
 class _Actor:
