@@ -123,6 +123,7 @@ rl:
   discount: 0.9
   epsilon: 0.2
   initial_error: [0.002, 0.003]
+  episodes: 500           # training episodes, the paper's
 
 uncertainty:
   model:

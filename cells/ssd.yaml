@@ -118,6 +118,7 @@ rl:
   discount: 0.9
   epsilon: 0.2
   initial_error: [0.002, 0.003]
+  episodes: 1000          # training episodes: twice the paper's, 500 left near ties (results.md)
 
 uncertainty:
   model:

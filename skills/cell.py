@@ -431,6 +431,13 @@ class RL:
         gt=0,
         le=0.05,
     )
+    episodes: int = spec(
+        "training episodes of the cell's table (tools/train.py's default)",
+        "",
+        default=500,
+        ge=1,
+        le=100000,
+    )
 
 
 @dataclass(frozen=True)

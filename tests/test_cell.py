@@ -355,6 +355,8 @@ VALUE_ERRORS = [
     pytest.param(
         "rl.alpha_range", "0", ["rl.alpha_range must be > 0 m, got 0"], id="alpha-range-zero"
     ),
+    pytest.param("rl.episodes", "0", ["rl.episodes must be >= 1, got 0"], id="episodes-zero"),
+    pytest.param("rl.episodes", "2.5", ["rl.episodes", "2.5"], id="episodes-not-a-count"),
     # unknown / missing keys inside flow mappings
     pytest.param(
         "board.pose",

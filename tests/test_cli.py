@@ -33,7 +33,7 @@ def test_every_tool_answers_version(name, capsys):
         ("run", "(default: 0)"),  # --seed
         ("teach", "(default: realsense)"),  # --camera
         ("calibrate", "(default: 15)"),  # --poses
-        ("train", "(default: 500)"),  # --episodes
+        ("train", "(default: local)"),  # --executor (--episodes: the cell's)
         ("evaluate", "(default: 200)"),  # --trials
         ("bench", "(default: 1000)"),  # --trials
     ],

@@ -67,6 +67,21 @@ def test_training_takes_the_simulated_cells_teach_data_from_a_folder_of_its_own(
     assert "tools/teach.py" in capsys.readouterr().err
 
 
+@pytest.mark.sim
+def test_training_runs_the_cells_own_episodes_unless_told_otherwise(tmp_path):
+    import dataclasses
+
+    from skills.apps.commands import train
+
+    cell = load_cell(ROOT / "cells" / "ram.yaml")
+    cell = dataclasses.replace(cell, rl=dataclasses.replace(cell.rl, episodes=2))
+    settings = (3, False, 1, "step-cost", None)  # max steps, fresh, workers, reward, teach
+    for episodes, expected in ((None, 2), (3, 3)):
+        out = tmp_path / f"ram-{expected}.json"
+        train._train_one(cell, 0, out, episodes, *settings)
+        assert json.loads(out.read_text())["meta"]["episodes"] == expected
+
+
 def test_teach_data_taken_before_a_calibration_is_refused_as_stale(tmp_path):
     from skills.apps.calibrate import write_mount
     from skills.errors import ConfigError

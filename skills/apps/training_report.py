@@ -156,7 +156,7 @@ def _running_mean(ax, values: np.ndarray, window: int, color: str, label: str) -
 def train_on_ray(jobs: list, settings: tuple, address: str | None = None) -> list[str]:
     """Train each (cell, seed, policy file) of ``jobs`` as a task of its own on a Ray cluster
     (``settings``: episodes, max steps, fresh, workers, reward, teach folder, as
-    :func:`train_and_save` takes them); return the summaries in job order. The tables are
+    :func:`train_and_save` takes them; None episodes or steps: the cell's); return the summaries in job order. The tables are
     those a local run of the same job makes.
 
     Raises:
@@ -168,7 +168,8 @@ def train_on_ray(jobs: list, settings: tuple, address: str | None = None) -> lis
     with ray_cluster(address) as ray:
         task = ray.remote(num_cpus=workers)(_train_task)
         refs = [
-            task.remote(str(cell.path), episodes, max_steps or cell.rl.max_steps, seed,
+            task.remote(str(cell.path), episodes or cell.rl.episodes,
+                        max_steps or cell.rl.max_steps, seed,
                         None if out is None else str(out), fresh, workers, reward,
                         None if teach is None else str(teach))  # fmt: skip
             for cell, seed, out in jobs

@@ -20,7 +20,12 @@ def main(argv=None, prog: str | None = None) -> int:
         required=True,
         help="the cell: a YAML file or a shipped cell's name; give it again for more cells",
     )
-    parser.add_argument("--episodes", type=int, default=500, help="training episodes")
+    parser.add_argument(
+        "--episodes",
+        type=int,
+        default=None,
+        help="training episodes (default: the cell's rl.episodes, 500 unless it says)",
+    )
     parser.add_argument("--max-steps", type=int, default=None, help="steps per episode")
     parser.add_argument(
         "--seed",
@@ -63,7 +68,8 @@ def main(argv=None, prog: str | None = None) -> int:
         "quick success",
     )
     args = parser.parse_args(argv)
-    if args.episodes < 1 or args.workers < 1 or (args.max_steps is not None and args.max_steps < 1):
+    counts = (args.episodes, args.max_steps)
+    if args.workers < 1 or any(n is not None and n < 1 for n in counts):
         parser.error("--episodes, --max-steps and --workers must be positive")
     if args.out is not None and args.out.is_dir():
         parser.error(f"--out {args.out} is a folder; give the policy file's name (.json)")
@@ -112,4 +118,5 @@ def _train_one(cell, seed, out, episodes, max_steps, fresh, workers, reward, tea
     from skills.apps.training_report import train_and_save
 
     steps = max_steps or cell.rl.max_steps
+    episodes = episodes or cell.rl.episodes
     return train_and_save(cell, episodes, steps, seed, out, fresh, workers, reward, teach)
