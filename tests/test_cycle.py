@@ -40,6 +40,10 @@ def test_the_jerk_of_a_cubic_path_is_its_third_derivative():
     p = np.stack([t**3, 2 * t**3, np.zeros_like(t)], axis=1)  # jerk (6, 12, 0)
     assert mean_jerk(t, p) == pytest.approx(np.hypot(6, 12), rel=1e-6)
     assert mean_jerk(t[:3], p[:3]) == 0.0  # too few samples to say
+    # The robot's clock standing still (a lost connection): its repeated samples are left out.
+    stalled = np.insert(t, [10, 10, 30], [t[9], t[9], t[29]])
+    held = np.insert(p, [10, 10, 30], [p[9], p[9], p[29]], axis=0)
+    assert mean_jerk(stalled, held) == mean_jerk(t, p)
 
 
 class _Stage(py_trees.behaviour.Behaviour):

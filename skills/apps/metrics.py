@@ -140,9 +140,13 @@ class RunMeter:
 
 def mean_jerk(times, positions) -> float:
     """Return the mean magnitude of the third time derivative of ``positions`` (n, 3) [m]
-    sampled at ``times`` [s], by successive finite differences."""
+    sampled at ``times`` [s], by successive finite differences. A sample no later than the one
+    before it (the robot's clock stood still: a lost connection) is left out."""
     t = np.asarray(times, float)
     p = np.asarray(positions, float)
+    if len(t):
+        later = np.concatenate([[True], t[1:] > np.maximum.accumulate(t)[:-1]])
+        t, p = t[later], p[later]
     if len(t) < 4:
         return 0.0
     v = np.diff(p, axis=0) / np.diff(t)[:, None]
