@@ -37,13 +37,13 @@ class WorkerPool:
             self._initializer(*self._initargs)
         else:
             ctx = multiprocessing.get_context("spawn")  # no fork of a process with threads
-            self._env = single_threaded()  # the workers' libraries read it as they load
-            self._env.__enter__()
-            try:
-                self._pool = ctx.Pool(self.workers, self._initializer, self._initargs)
-            except BaseException:
-                self._env.__exit__(None, None, None)
-                raise
+            with contextlib.ExitStack() as stack:
+                # the workers' libraries read the environment as they load
+                stack.enter_context(single_threaded())
+                self._pool = stack.enter_context(
+                    ctx.Pool(self.workers, self._initializer, self._initargs)
+                )
+                self._held = stack.pop_all()  # the pool, then the environment, at __exit__
         return self
 
     def imap(self, function: Callable, jobs: Iterable) -> Iterator:
@@ -54,9 +54,8 @@ class WorkerPool:
 
     def __exit__(self, *exc) -> None:
         if self._pool is not None:
-            self._pool.__exit__(*exc)
             self._pool = None
-            self._env.__exit__(*exc)
+            self._held.__exit__(*exc)
 
 
 class RayPool:

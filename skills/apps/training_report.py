@@ -51,8 +51,8 @@ def plot_learning_curve(history: list[Episode], out: Path, title: str) -> Path:
 
 def train_and_save(
     cell: Cell,
-    episodes: int,
-    max_steps: int,
+    episodes: int | None,
+    max_steps: int | None,
     seed: int,
     out: Path | None,
     fresh: bool,
@@ -60,8 +60,9 @@ def train_and_save(
     reward_kind: str = "paper",
     teach_dir: Path | None = None,
 ) -> str:
-    """Train, write the policy file and its learning curve; return a summary. ``teach_dir``:
-    the simulated cell's teach data (default: the cell's teach folder).
+    """Train, write the policy file and its learning curve; return a summary. ``episodes`` and
+    ``max_steps`` None: the cell's (``rl.episodes``, ``rl.max_steps``). ``teach_dir``: the
+    simulated cell's teach data (default: the cell's teach folder).
 
     Raises:
         ConfigError: the policy would go into the installed package's own cells.
@@ -70,6 +71,8 @@ def train_and_save(
     teach = load_teach(cell, teach_dir)
     out = Path(out) if out is not None else policy_path(cell)
     refuse_installed(out, "--out FILE.json")
+    episodes = cell.rl.episodes if episodes is None else episodes
+    max_steps = cell.rl.max_steps if max_steps is None else max_steps
     run = (episodes, max_steps, seed, out, fresh, workers, reward_kind, teach_dir)
     with writing(out, "policy"):
         return _train_and_save(cell, teach, *run)
@@ -156,7 +159,7 @@ def _running_mean(ax, values: np.ndarray, window: int, color: str, label: str) -
 def train_on_ray(jobs: list, settings: tuple, address: str | None = None) -> list[str]:
     """Train each (cell, seed, policy file) of ``jobs`` as a task of its own on a Ray cluster
     (``settings``: episodes, max steps, fresh, workers, reward, teach folder, as
-    :func:`train_and_save` takes them; None episodes or steps: the cell's); return the summaries in job order. The tables are
+    :func:`train_and_save` takes them); return the summaries in job order. The tables are
     those a local run of the same job makes.
 
     Raises:
@@ -168,8 +171,7 @@ def train_on_ray(jobs: list, settings: tuple, address: str | None = None) -> lis
     with ray_cluster(address) as ray:
         task = ray.remote(num_cpus=workers)(_train_task)
         refs = [
-            task.remote(str(cell.path), episodes or cell.rl.episodes,
-                        max_steps or cell.rl.max_steps, seed,
+            task.remote(str(cell.path), episodes, max_steps, seed,
                         None if out is None else str(out), fresh, workers, reward,
                         None if teach is None else str(teach))  # fmt: skip
             for cell, seed, out in jobs

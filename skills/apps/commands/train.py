@@ -117,6 +117,4 @@ def _out(cell, seed: int, several: bool) -> Path | None:
 def _train_one(cell, seed, out, episodes, max_steps, fresh, workers, reward, teach) -> str:
     from skills.apps.training_report import train_and_save
 
-    steps = max_steps or cell.rl.max_steps
-    episodes = episodes or cell.rl.episodes
-    return train_and_save(cell, episodes, steps, seed, out, fresh, workers, reward, teach)
+    return train_and_save(cell, episodes, max_steps, seed, out, fresh, workers, reward, teach)
